@@ -1,0 +1,101 @@
+"""Command line: ``pycrush run | fragments | ...``.
+
+Exit codes: 0 success; 1 the simulation failed (LAMMPS error, lost atoms, NaN, no
+convergence) - files written so far are kept; 2 bad input (configuration, template,
+run folder already exists) - nothing is written.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(Exception):
+    """Reported as one line, exit code 2."""
+
+
+def _prepare_run_dir(run_dir: Path, overwrite: bool, is_root: bool) -> None:
+    if run_dir.exists() and any(run_dir.iterdir()):
+        if not overwrite:
+            raise BadInput(f"run folder {run_dir} exists and is not empty; pass --overwrite to "
+                           f"replace it or --output DIR to write elsewhere")
+        if is_root:
+            shutil.rmtree(run_dir)
+    if is_root:
+        run_dir.mkdir(parents=True, exist_ok=True)
+
+
+def cmd_run(args) -> int:
+    from .config import ConfigError, load_config
+    from .engine.session import mpi_world
+    from .templates import TemplateError
+
+    comm = mpi_world()
+    is_root = comm is None or comm.Get_rank() == 0
+    try:
+        cfg = load_config(args.config)
+        run_dir = Path(args.output) if args.output else cfg.run_dir()
+        test = _make_test(cfg, run_dir, comm, progress=not args.quiet)
+        test.render_all()   # template errors before anything is written
+        _prepare_run_dir(run_dir, args.overwrite, is_root)
+        if comm is not None:
+            comm.Barrier()
+    except (ConfigError, TemplateError, BadInput) as exc:
+        if is_root:
+            print(f"pycrush: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from .engine import EngineError
+    from .protocol.oedometer import RunFailed
+    try:
+        summary = test.run(stop_after=args.stop_after)
+    except (EngineError, RunFailed) as exc:
+        if is_root:
+            print(f"pycrush: run failed: {exc}\npycrush: files written so far are kept in {run_dir}",
+                  file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        if is_root:
+            print(f"\npycrush: interrupted; files written so far are kept in {run_dir}",
+                  file=sys.stderr)
+        return EXIT_FAILED
+    if is_root:
+        print(f"pycrush: run finished in {summary['wall_time']:.1f} s; results in {run_dir}")
+    return EXIT_OK
+
+
+def _make_test(cfg, run_dir, comm, progress):
+    from .protocol.oedometer import OedometerTest
+    return OedometerTest(cfg, run_dir, comm=comm, progress=progress)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pycrush", description=__doc__.split("\n")[0] + "\n\n" +
+                                "Exit codes: 0 success, 1 simulation failed, 2 bad input.",
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="prepare, consolidate and compress one specimen",
+                       description="Run the oedometer test of CONFIG: prepare (radius expansion), "
+                                   "consolidate (servo plates), compress (1D), writing a run folder. "
+                                   "Under MPI: mpiexec -n N pycrush run CONFIG.")
+    r.add_argument("config", help="TOML run configuration (see inputs/)")
+    r.add_argument("--output", "-o", help="run folder (default: [run].output or runs/<name>)")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    r.add_argument("--stop-after", choices=("prepare", "consolidate", "compress"),
+                   help="stop after this stage")
+    r.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+    r.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

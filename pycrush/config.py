@@ -1,0 +1,288 @@
+"""Run configuration: TOML file -> validated, frozen dataclasses (SI inside).
+
+Every key of every section is declared once below with its type, unit and allowed range.
+A key that is not SI says its unit in its name (``height_mm``, ``stress_kpa``); the
+loader converts to SI once, here, and the rest of the package only sees SI values
+through the properties of the section classes.
+
+Errors are :class:`ConfigError` with a one-line message that names the key
+(``[section].key``) and the allowed values; the CLI prints it and exits with code 2.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """Invalid configuration: the message is one line naming the key and allowed values."""
+
+
+def _spec(default, lo=None, hi=None, choices=None, lo_open=False, hi_open=False, doc=""):
+    return field(default=default, metadata=dict(lo=lo, hi=hi, choices=choices,
+                                                lo_open=lo_open, hi_open=hi_open, doc=doc))
+
+
+@dataclass(frozen=True)
+class RunSection:
+    name: str = _spec("run", doc="label of the run, used in reports")
+    seed: int = _spec(1, lo=0, doc="seed of every random choice (placement, orientation, strength)")
+    output: str = _spec("", doc="run folder; default runs/<name>; relative paths are from the working directory")
+    templates: str = _spec("", doc="folder of the user's own LAMMPS templates; default: the project's templates/")
+
+
+@dataclass(frozen=True)
+class SpecimenSection:
+    cylinder_diameter_mm: float = _spec(60.0, lo=0.0, lo_open=True)
+    height_mm: float = _spec(15.0, lo=0.0, lo_open=True)
+    particle_diameter_min_mm: float = _spec(2.5, lo=0.0, lo_open=True)
+    particle_diameter_max_mm: float = _spec(5.0, lo=0.0, lo_open=True)
+    size_distribution: str = _spec("uniform_number", choices=("uniform_number",),
+                                   doc="diameters uniform by NUMBER between min and max")
+    void_ratio: float = _spec(0.63, lo=0.35, hi=2.0, lo_open=True,
+                              doc="target after radius expansion; below 0.35 (solid fraction 0.74, "
+                                  "the densest sphere packing) growth cannot reach it without overlap")
+    growth_start_fraction: float = _spec(0.5, lo=0.1, hi=1.0, doc="radii start at this fraction of final")
+    growth_steps: int = _spec(20000, lo=1)
+    relax_steps: int = _spec(10000, lo=0)
+    growth_update_every: int = _spec(50, lo=1, doc="steps between radius updates during growth")
+    friction_during_growth: float = _spec(0.0, lo=0.0, hi=10.0,
+                                          doc="particle friction while radii grow (frictionless gives denser packings)")
+
+    @property
+    def radius(self) -> float:
+        return 0.5e-3 * self.cylinder_diameter_mm
+
+    @property
+    def height(self) -> float:
+        return 1e-3 * self.height_mm
+
+    @property
+    def d_min(self) -> float:
+        return 1e-3 * self.particle_diameter_min_mm
+
+    @property
+    def d_max(self) -> float:
+        return 1e-3 * self.particle_diameter_max_mm
+
+
+@dataclass(frozen=True)
+class MaterialSection:
+    shear_modulus_gpa: float = _spec(3.0, lo=0.0, lo_open=True, doc="contact-model shear modulus G")
+    poisson_ratio: float = _spec(0.3, lo=0.0, hi=0.5, hi_open=True)
+    density_kg_m3: float = _spec(2650.0, lo=0.0, lo_open=True)
+    friction: float = _spec(0.577, lo=0.0, hi=10.0, doc="particle-particle friction coefficient")
+    wall_friction: float = _spec(0.0, lo=0.0, hi=10.0, doc="particle-wall friction (smooth walls by default)")
+    restitution: float = _spec(0.5, lo=0.05, hi=1.0, doc="normal coefficient of restitution (Tsuji damping)")
+
+    @property
+    def shear_modulus(self) -> float:
+        return 1e9 * self.shear_modulus_gpa
+
+    @property
+    def youngs_modulus(self) -> float:
+        return 2.0 * self.shear_modulus * (1.0 + self.poisson_ratio)
+
+
+@dataclass(frozen=True)
+class ConsolidationSection:
+    stress_kpa: float = _spec(100.0, lo=0.0, lo_open=True, doc="target vertical stress on both plates")
+    tolerance: float = _spec(0.02, lo=0.0, hi=0.5, lo_open=True, doc="relative stress tolerance")
+    servo_speed_max_m_s: float = _spec(0.05, lo=0.0, lo_open=True, doc="largest plate speed of the servo")
+    servo_gain: float = _spec(0.5, lo=0.0, hi=10.0, lo_open=True,
+                              doc="plate speed = gain * v_max * (sigma - target)/target, clipped to v_max")
+    chunk_steps: int = _spec(200, lo=1)
+    settle_chunks: int = _spec(5, lo=1, doc="consecutive chunks within tolerance that count as settled")
+    max_steps: int = _spec(400000, lo=1)
+
+    @property
+    def stress(self) -> float:
+        return 1e3 * self.stress_kpa
+
+
+@dataclass(frozen=True)
+class CompressionSection:
+    plate_speed_m_s: float = _spec(0.01, lo=0.0, lo_open=True, doc="speed of EACH plate; they close at twice this")
+    displacement_mm: float = _spec(3.75, lo=0.0, lo_open=True, doc="total change of specimen height")
+    snapshot_interval_mm: float = _spec(0.375, lo=0.0, lo_open=True)
+    chunk_steps: int = _spec(500, lo=1, doc="steps between breakage checks / progress updates")
+
+    @property
+    def plate_speed(self) -> float:
+        return self.plate_speed_m_s
+
+    @property
+    def displacement(self) -> float:
+        return 1e-3 * self.displacement_mm
+
+    @property
+    def snapshot_interval(self) -> float:
+        return 1e-3 * self.snapshot_interval_mm
+
+
+@dataclass(frozen=True)
+class NumericsSection:
+    timestep_safety: float = _spec(0.2, lo=0.0, hi=1.0, lo_open=True,
+                                   doc="time step = safety x Rayleigh step of the smallest particle")
+    neighbor_skin_fraction: float = _spec(0.1, lo=0.01, hi=1.0, doc="neighbour skin / smallest diameter")
+    thermo_every: int = _spec(1000, lo=1)
+
+
+SECTIONS = {
+    "run": RunSection,
+    "specimen": SpecimenSection,
+    "material": MaterialSection,
+    "consolidation": ConsolidationSection,
+    "compression": CompressionSection,
+    "numerics": NumericsSection,
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    run: RunSection = RunSection()
+    specimen: SpecimenSection = SpecimenSection()
+    material: MaterialSection = MaterialSection()
+    consolidation: ConsolidationSection = ConsolidationSection()
+    compression: CompressionSection = CompressionSection()
+    numerics: NumericsSection = NumericsSection()
+    source: str = ""  # path of the TOML file it came from, "" if built in code
+
+    def run_dir(self) -> Path:
+        return Path(self.run.output or f"runs/{self.run.name}")
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+
+
+def _describe(f: dataclasses.Field) -> str:
+    m = f.metadata
+    if m.get("choices"):
+        return "one of " + ", ".join(repr(c) for c in m["choices"])
+    lo, hi = m.get("lo"), m.get("hi")
+    kind = f.type if isinstance(f.type, str) else f.type.__name__
+    if lo is None and hi is None:
+        return f"a {kind}"
+    left = "(" if m.get("lo_open") else "["
+    right = ")" if m.get("hi_open") else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    if hi is None:
+        right = ")"
+    return f"a {kind} in {left}{lo_s}, {hi_s}{right}"
+
+
+def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:
+    key = f"[{section}].{f.name}"
+    kind = f.type if isinstance(f.type, str) else f.type.__name__
+    allowed = _describe(f)
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: must be true or false")
+    m = f.metadata
+    if m.get("choices") and value not in m["choices"]:
+        raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    lo, hi = m.get("lo"), m.get("hi")
+    if lo is not None and (value < lo or (m.get("lo_open") and value == lo)):
+        raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    if hi is not None and (value > hi or (m.get("hi_open") and value == hi)):
+        raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    return value
+
+
+def build_section(name: str, values: dict[str, Any], sections: dict = SECTIONS):
+    """Validate one ``[name]`` table and return its frozen dataclass."""
+    cls = sections[name]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in fields:
+            raise ConfigError(f"[{name}].{key}: unknown key; allowed keys: {', '.join(fields)}")
+    checked = {k: _check_value(name, fields[k], v) for k, v in values.items()}
+    return cls(**checked)
+
+
+def _check_consistency(cfg: Config) -> None:
+    s = cfg.specimen
+    if s.particle_diameter_min_mm > s.particle_diameter_max_mm:
+        raise ConfigError(
+            f"[specimen].particle_diameter_min_mm = {s.particle_diameter_min_mm:g}: must be <= "
+            f"[specimen].particle_diameter_max_mm = {s.particle_diameter_max_mm:g}")
+    if s.height_mm < 2.0 * s.particle_diameter_max_mm:
+        raise ConfigError(f"[specimen].height_mm = {s.height_mm:g}: must be >= 2 x particle_diameter_max_mm "
+                          f"= {2 * s.particle_diameter_max_mm:g} (a specimen at least two grains tall)")
+    if s.cylinder_diameter_mm < 4.0 * s.particle_diameter_max_mm:
+        raise ConfigError(f"[specimen].cylinder_diameter_mm = {s.cylinder_diameter_mm:g}: must be >= 4 x "
+                          f"particle_diameter_max_mm = {4 * s.particle_diameter_max_mm:g}")
+    # Random sequential placement jams near a solid fraction of 0.38; stay well below it.
+    phi_start = s.growth_start_fraction ** 3 / (1.0 + s.void_ratio)
+    if phi_start > 0.25:
+        raise ConfigError(
+            f"[specimen].growth_start_fraction = {s.growth_start_fraction:g}: with void_ratio "
+            f"{s.void_ratio:g} the particles would start at solid fraction {phi_start:.2f}; must be <= "
+            f"{(0.25 * (1 + s.void_ratio)) ** (1 / 3):.3f} so random placement can succeed")
+    c = cfg.compression
+    if c.displacement_mm >= 0.9 * s.height_mm:
+        raise ConfigError(f"[compression].displacement_mm = {c.displacement_mm:g}: must be < 0.9 x "
+                          f"[specimen].height_mm = {0.9 * s.height_mm:g}")
+    if c.snapshot_interval_mm > c.displacement_mm:
+        raise ConfigError(f"[compression].snapshot_interval_mm = {c.snapshot_interval_mm:g}: must be <= "
+                          f"displacement_mm = {c.displacement_mm:g}")
+
+
+def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
+    """Validate a nested dict (as parsed from TOML) into a :class:`Config`."""
+    for name, values in data.items():
+        if name not in SECTIONS:
+            raise ConfigError(f"[{name}]: unknown section; allowed sections: {', '.join(SECTIONS)}")
+        if not isinstance(values, dict):
+            raise ConfigError(f"[{name}]: must be a table of keys, got {values!r}")
+    sections = {name: build_section(name, data.get(name, {})) for name in SECTIONS}
+    cfg = Config(**sections, source=str(source))
+    _check_consistency(cfg)
+    return cfg
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a TOML run configuration."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read configuration ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return config_from_dict(data, source=str(path))
+
+
+def to_toml(cfg: Config) -> str:
+    """The resolved configuration as TOML (every key, defaults included) for the run folder."""
+    lines = []
+    for name, values in cfg.as_dict().items():
+        lines.append(f"[{name}]")
+        for k, v in values.items():
+            if isinstance(v, bool):
+                lines.append(f"{k} = {'true' if v else 'false'}")
+            elif isinstance(v, str):
+                lines.append(f"{k} = {v!r}".replace("'", '"'))
+            else:
+                lines.append(f"{k} = {v!r}")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,371 @@
+"""LammpsSession: one LAMMPS instance, driven in chunks, seen through numpy arrays.
+
+This module is the boundary to LAMMPS: nothing else in pycrush imports ``lammps``.
+Every command sent is also appended to ``lammps_input.lmp`` in the run folder, so the
+user sees exactly what LAMMPS ran; LAMMPS' own log goes to ``log.lammps`` there.
+
+Arrays returned by the query methods are *global* (gathered over MPI ranks) copies,
+sorted by atom id, so callers never see per-rank views into LAMMPS memory.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+from ..state import WALL_CODES, ContactTable, ParticleState
+
+WALL_FIXES = {"bottom": "pc_wall_bottom", "top": "pc_wall_top", "side": "pc_wall_side"}
+REQUIRED_STYLES = [("pair", "granular"), ("fix", "wall/gran/region"), ("fix", "property/atom"),
+                   ("compute", "pair/local"), ("compute", "property/local"), ("fix", "nve/sphere")]
+
+
+class EngineError(RuntimeError):
+    """LAMMPS refused a command or the simulation failed (message from LAMMPS)."""
+
+
+class LostAtomsError(EngineError):
+    """A particle left the simulation box (escaped the walls)."""
+
+
+_MPI_ENV = ("PMI_RANK", "PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "MPI_LOCALNRANKS", "HYDI_CONTROL_FD")
+
+
+def launched_by_mpiexec() -> bool:
+    return any(k in os.environ for k in _MPI_ENV)
+
+
+def mpi_world():
+    """``mpi4py.MPI.COMM_WORLD`` when started by mpiexec, else None (no mpi4py import)."""
+    if not launched_by_mpiexec():
+        return None
+    from mpi4py import MPI  # the mpi4py wheel finds the mpich library itself
+    return MPI.COMM_WORLD
+
+
+def _preload_libmpi() -> None:
+    """The mpich wheel puts libmpi.so.12 in <venv>/lib, off the loader path (lammps-notes.md)."""
+    candidates = [Path(sys.prefix) / "lib" / "libmpi.so.12"]
+    try:
+        from importlib.metadata import files
+        candidates += [Path(f.locate()) for f in (files("mpich") or []) if f.name == "libmpi.so.12"]
+    except Exception:  # noqa: BLE001 - metadata is only a second place to look
+        pass
+    for path in candidates:
+        if path.is_file():
+            ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+            return
+
+
+def _import_lammps():
+    _preload_libmpi()
+    import lammps  # noqa: PLC0415 - imported lazily so pure modules never need LAMMPS
+    return lammps
+
+
+class LammpsSession:
+    """A LAMMPS instance for one run. Use as a context manager.
+
+    Parameters
+    ----------
+    run_dir : folder receiving ``log.lammps`` and ``lammps_input.lmp``; None for no files.
+    comm : an mpi4py communicator for MPI runs (None: serial, or ``mpi_world()``).
+    """
+
+    def __init__(self, run_dir: str | Path | None = None, comm=None, append_log: bool = False):
+        lm = _import_lammps()
+        self._lm = lm
+        self.comm = comm
+        self.rank = comm.Get_rank() if comm is not None else 0
+        self.nprocs = comm.Get_size() if comm is not None else 1
+        args = ["-screen", "none", "-nocite"]
+        self._input = None
+        if run_dir is not None:
+            run_dir = Path(run_dir)
+            args += ["-log", str(run_dir / "log.lammps")] + (["append"] if append_log else [])
+            if self.rank == 0:
+                self._input = open(run_dir / "lammps_input.lmp", "a" if append_log else "w")
+        else:
+            args += ["-log", "none"]
+        kw = {"cmdargs": args}
+        if comm is not None:
+            kw["comm"] = comm
+        self.lmp = lm.lammps(**kw)
+        self._dirty = True  # atoms/radii changed since the last run: the next run needs 'pre yes'
+        self._computes_defined = False
+
+    # ---------------------------------------------------------------- lifecycle
+    def __enter__(self) -> "LammpsSession":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.lmp is not None:
+            self.lmp.close()
+            self.lmp = None
+        if self._input is not None:
+            self._input.close()
+            self._input = None
+
+    @property
+    def version(self) -> int:
+        return self.lmp.version()
+
+    def check_styles(self) -> None:
+        """Fail early, with the style's name, if this LAMMPS build lacks one pycrush needs."""
+        for category, style in REQUIRED_STYLES:
+            if not self.lmp.has_style(category, style):
+                raise EngineError(f"this LAMMPS build has no {category} style '{style}' "
+                                  f"(install the lammps wheel named in pyproject.toml)")
+
+    # ---------------------------------------------------------------- commands
+    def command(self, cmd: str) -> None:
+        if self._input is not None:
+            self._input.write(cmd + "\n")
+            self._input.flush()
+        try:
+            self.lmp.command(cmd)
+        except Exception as exc:  # LAMMPS raises a bare Exception carrying its message
+            msg = str(exc).strip()
+            if "Lost atoms" in msg or "lost atoms" in msg:
+                raise LostAtomsError(f"a particle escaped the walls: {msg}") from None
+            raise EngineError(f"LAMMPS: {msg} (command: {cmd.strip()[:200]})") from None
+
+    def commands(self, text: str) -> None:
+        """Send a multi-line input text; comments and blank lines only go to the input file."""
+        for line in text.splitlines():
+            stripped = line.strip()
+            if not stripped or stripped.startswith("#"):
+                if self._input is not None:
+                    self._input.write(line + "\n")
+                continue
+            self.command(line)
+
+    def run(self, steps: int, pre: bool | None = None) -> None:
+        """Advance ``steps`` time steps. ``pre`` defaults to yes after any change of atoms or
+        radii (with ``pre no`` a grown sphere's new contacts produced no force: lammps-notes.md)."""
+        if steps <= 0:
+            return
+        if pre is None:
+            pre = self._dirty
+        self.command(f"run {int(steps)} pre {'yes' if pre else 'no'} post no")
+        self._dirty = False
+
+    def set_variable(self, name: str, value: float) -> None:
+        """Change an internal-style LAMMPS variable (no command echo needed: exact value)."""
+        if self._input is not None:
+            self._input.write(f"# pycrush: variable {name} = {value!r}\n")
+        self.lmp.set_internal_variable(name, float(value))
+
+    def set_timestep(self, dt: float) -> None:
+        self.command(f"timestep {dt!r}")
+
+    # ---------------------------------------------------------------- scalars
+    @property
+    def step(self) -> int:
+        return int(self.lmp.get_thermo("step"))
+
+    @property
+    def time(self) -> float:
+        return float(self.lmp.get_thermo("time"))
+
+    @property
+    def natoms(self) -> int:
+        return int(self.lmp.get_natoms())
+
+    def variable(self, name: str) -> float:
+        return float(self.lmp.extract_variable(name))
+
+    def define_measurements(self) -> None:
+        """Computes pycrush reads (IDs prefixed pc_). Their cost is paid only when read."""
+        if self._computes_defined:
+            return
+        for c in ("compute pc_pair all pair/local force dx dy dz cutoff radius",
+                  "compute pc_pairid all property/local patom1 patom2 cutoff radius",
+                  "compute pc_ke all ke",
+                  "compute pc_erot all erotate/sphere",
+                  "compute pc_fz_top all reduce sum f_pc_wall_top[4]",
+                  "compute pc_fz_bottom all reduce sum f_pc_wall_bottom[4]"):
+            self.command(c)
+        self._computes_defined = True
+
+    def _global_scalar(self, cid: str) -> float:
+        lm = self._lm
+        return float(self.lmp.numpy.extract_compute(cid, lm.LMP_STYLE_GLOBAL, lm.LMP_TYPE_SCALAR))
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy of all particles [J]."""
+        return self._global_scalar("pc_ke") + self._global_scalar("pc_erot")
+
+    def plate_forces(self) -> tuple[float, float]:
+        """Compressive vertical force on (bottom, top) plate [N], from the last step."""
+        f_bottom = self._global_scalar("pc_fz_bottom")   # wall pushes particles up: > 0
+        f_top = -self._global_scalar("pc_fz_top")       # wall pushes particles down
+        return f_bottom, f_top
+
+    # ---------------------------------------------------------------- gathering
+    def _gather(self, arr: np.ndarray) -> np.ndarray:
+        if self.comm is None:
+            return arr
+        parts = self.comm.allgather(arr)
+        return np.concatenate(parts) if parts else arr
+
+    def _nlocal(self) -> int:
+        return int(self.lmp.extract_setting("nlocal"))
+
+    def _atom(self, name: str, n: int, width: int = 1, dtype=np.float64) -> np.ndarray:
+        a = self.lmp.numpy.extract_atom(name)
+        if a is None or n == 0:
+            return np.zeros((n, width) if width > 1 else n, dtype)
+        return np.array(a[:n], dtype=dtype, copy=True)
+
+    def particles(self) -> ParticleState:
+        """All particles (gathered, sorted by id)."""
+        n = self._nlocal()
+        local = ParticleState(
+            id=self._atom("id", n, dtype=np.int64),
+            position=self._atom("x", n, 3), velocity=self._atom("v", n, 3),
+            omega=self._atom("omega", n, 3), radius=self._atom("radius", n),
+            mass=self._atom("rmass", n),
+            generation=self._atom("i_generation", n, dtype=np.int64),
+            parent=self._atom("i_parent", n, dtype=np.int64),
+            strength=self._atom("d_strength", n),
+            growing=self._atom("i_growing", n, dtype=np.int64),
+        )
+        if self.comm is None:
+            return local.sorted()
+        return ParticleState(**{k: self._gather(v) for k, v in local.__dict__.items()}).sorted()
+
+    def _local_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        lm = self._lm
+        data = self.lmp.numpy.extract_compute("pc_pair", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
+        ids = self.lmp.numpy.extract_compute("pc_pairid", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
+        if data is None or ids is None or len(data) == 0:
+            return np.zeros((0, 4)), np.zeros((0, 2), np.int64)
+        return np.array(data, copy=True), np.array(ids, dtype=np.int64, copy=True)
+
+    def _local_wall(self, fix_id: str) -> np.ndarray:
+        lm = self._lm
+        n = self._nlocal()
+        arr = self.lmp.numpy.extract_fix(fix_id, lm.LMP_STYLE_ATOM, lm.LMP_TYPE_ARRAY)
+        if arr is None or n == 0:
+            return np.zeros((0, 8))
+        arr = np.array(arr[:n], copy=True)
+        ids = self._atom("id", n, dtype=np.float64)
+        touching = arr[:, 0] > 0
+        # replace column 0 (flag) by the particle id for gathering
+        return np.column_stack([ids[touching], arr[touching, 1:]])
+
+    def contacts(self, particles: ParticleState | None = None) -> ContactTable:
+        """All compressive contacts, particle-particle and particle-wall (gathered).
+
+        Reads the state of the last completed step; call after a run.
+        """
+        self.define_measurements()
+        if particles is None:
+            particles = self.particles()
+        data, ids = self._local_pairs()
+        data, ids = self._gather(data), self._gather(ids)
+        index = {int(i): k for k, i in enumerate(particles.id)}
+        tables = []
+        if len(data):
+            fn, d = data[:, 0], data[:, 1:4]
+            keep = fn > 0.0
+            fn, d, ids = fn[keep], d[keep], ids[keep]
+            dist = np.linalg.norm(d, axis=1)
+            n = d / dist[:, None]                              # from particle 2 to particle 1
+            k1 = np.fromiter((index[int(i)] for i in ids[:, 0]), np.int64, len(ids))
+            k2 = np.fromiter((index[int(i)] for i in ids[:, 1]), np.int64, len(ids))
+            r1, r2 = particles.radius[k1], particles.radius[k2]
+            overlap = r1 + r2 - dist
+            point = particles.position[k1] - n * (r1 - 0.5 * overlap)[:, None]
+            tables.append(ContactTable(ids[:, 0], ids[:, 1], fn, n, point))
+        for wall, fix_id in WALL_FIXES.items():
+            w = self._gather(self._local_wall(fix_id))
+            if not len(w):
+                continue
+            pid = w[:, 0].astype(np.int64)
+            force, point = w[:, 1:4], w[:, 4:7]
+            k = np.fromiter((index[int(i)] for i in pid), np.int64, len(pid))
+            arm = particles.position[k] - point
+            n = arm / np.linalg.norm(arm, axis=1)[:, None]      # from wall to particle
+            fn = np.einsum("ij,ij->i", force, n)
+            keep = fn > 0.0
+            tables.append(ContactTable(pid[keep], np.full(keep.sum(), WALL_CODES[wall], np.int64),
+                                       fn[keep], n[keep], point[keep]))
+        return ContactTable.concatenate(tables)
+
+    # ---------------------------------------------------------------- changing atoms
+    def create_particles(self, ids: np.ndarray, position: np.ndarray, radius: np.ndarray,
+                         mass: np.ndarray, velocity: np.ndarray | None = None,
+                         generation: np.ndarray | None = None, parent: np.ndarray | None = None,
+                         strength: np.ndarray | None = None, growing: np.ndarray | None = None,
+                         atom_type: int = 1) -> None:
+        """Create particles in bulk with explicit ids (every rank passes the same arrays)."""
+        ids = np.asarray(ids, np.int64)
+        n = len(ids)
+        if n == 0:
+            return
+        position = np.asarray(position, float).reshape(n, 3)
+        if np.any(~np.isfinite(position)):
+            raise EngineError("create_particles: non-finite position")
+        before = self.natoms
+        self.lmp.create_atoms(n, ids.tolist(), [atom_type] * n, position.ravel().tolist(),
+                              None if velocity is None else np.asarray(velocity, float).ravel().tolist())
+        if self._input is not None:
+            self._input.write(f"# pycrush: created {n} particles (ids {ids.min()}..{ids.max()})\n")
+        if self.natoms != before + n:
+            raise EngineError(f"create_particles: asked for {n} particles, LAMMPS created "
+                              f"{self.natoms - before} (positions outside the box?)")
+        self.set_per_atom(ids, radius=radius, mass=mass, generation=generation, parent=parent,
+                          strength=strength, growing=growing)
+
+    def set_per_atom(self, ids: np.ndarray, radius=None, mass=None, generation=None,
+                     parent=None, strength=None, growing=None) -> None:
+        """Set per-atom values of the particles ``ids`` (those owned by this rank)."""
+        ids = np.asarray(ids, np.int64)
+        nlocal = self._nlocal()
+        local_index = np.array([self.lmp.map_atom(int(i)) for i in ids], np.int64)
+        mine = (local_index >= 0) & (local_index < nlocal)
+        li = local_index[mine]
+        for name, values in (("radius", radius), ("rmass", mass), ("i_generation", generation),
+                             ("i_parent", parent), ("d_strength", strength), ("i_growing", growing)):
+            if values is None:
+                continue
+            values = np.broadcast_to(np.asarray(values), ids.shape)[mine]
+            if len(li):
+                arr = self.lmp.numpy.extract_atom(name)
+                arr[li] = values
+        self._dirty = True
+
+    def delete_particles(self, ids: Iterable[int]) -> None:
+        ids = [int(i) for i in ids]
+        if not ids:
+            return
+        # chunks keep each command line short
+        for k in range(0, len(ids), 500):
+            part = " ".join(map(str, ids[k:k + 500]))
+            self.command(f"group pc_delete id {part}")
+        self.command("delete_atoms group pc_delete compress no")
+        self.command("group pc_delete delete")
+        self._dirty = True
+
+    def zero_velocities(self) -> None:
+        self.command("velocity all set 0.0 0.0 0.0")
+        self.command("set group all omega 0.0 0.0 0.0")
+
+    def write_atom_dump(self, path: str | Path) -> None:
+        """One LAMMPS custom dump of every particle (id, type, x y z, radius, mass, v, omega,
+        generation, parent, strength, growing), sorted by id, in SI units."""
+        self.command(f"write_dump all custom {path} id type x y z radius mass vx vy vz "
+                     f"omegax omegay omegaz i_generation i_parent d_strength i_growing "
+                     f"modify sort id format float %.10g")
+
+    def write_restart(self, path: str | Path) -> None:
+        self.command(f"write_restart {path}")

@@ -1,0 +1,1 @@
+"""Files of a run: atomic HDF5 tables, contact files, dump readers."""

@@ -1,0 +1,1 @@
+"""Oedometer test stages (prepare -> consolidate -> compress) that drive the engine."""

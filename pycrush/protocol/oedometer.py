@@ -1,0 +1,436 @@
+"""The oedometer test: prepare (radius expansion) -> consolidate (servo) -> compress (1D).
+
+The driver owns decisions (servo speeds, snapshot schedule, when to call the breakage hook);
+LAMMPS owns the mechanics. All LAMMPS access goes through a session object made by
+``session_factory`` (default :class:`pycrush.engine.LammpsSession`), so tests may inject
+another one.
+
+"Isotropic" consolidation is impossible in a rigid cylinder: the side wall cannot move, so
+pycrush consolidates one-dimensionally (K0 conditions): both plates are servo-controlled to
+the target vertical stress while the side wall stays rigid; the radial stress that results
+is reported (its ratio to the vertical stress is K0).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .. import __version__
+from ..config import Config, to_toml
+from ..io.atomic import write_text
+from ..io.contacts import write_contacts
+from ..io.store import write_results
+from ..mechanics import cylinder_volume, rayleigh_timestep, sphere_volume, void_ratio
+from ..progress import Progress
+from ..state import WALL_SIDE, ContactTable, ParticleState
+from ..templates import render
+from .packing import place_in_cylinder, sample_diameters
+
+STAGES = ("prepare", "consolidate", "compress")
+
+SNAPSHOT_UNITS = {
+    "index": "", "step": "", "time": "s", "displacement": "m", "strain": "",
+    "height": "m", "stress_top": "Pa", "stress_bottom": "Pa", "stress_vertical": "Pa",
+    "stress_side": "Pa", "void_ratio": "", "particles": "", "kinetic_energy": "J",
+    "timestep": "s", "wall_time": "s", "mass_total": "kg", "events": "",
+}
+
+
+class BreakageHook(Protocol):
+    """What the compression loop calls between chunks (see pycrush.breakage)."""
+
+    def setup(self, test: "OedometerTest") -> None: ...
+
+    def after_chunk(self, test: "OedometerTest") -> int: ...
+
+    def tables(self) -> dict[str, dict[str, np.ndarray]]: ...
+
+
+class RunFailed(RuntimeError):
+    """The simulation went wrong physically (NaN, blow-up) - the files so far are kept."""
+
+
+@dataclass
+class StageReport:
+    values: dict = field(default_factory=dict)
+
+
+class OedometerTest:
+    """One run of the oedometer test in ``run_dir``.
+
+    Parameters
+    ----------
+    cfg : validated configuration.
+    run_dir : the run folder (created by the caller; must exist).
+    session_factory : ``f(run_dir, comm) -> session``.
+    breakage : an object with ``setup``, ``after_chunk`` and ``tables`` (None: no breakage).
+    """
+
+    def __init__(self, cfg: Config, run_dir: str | Path, session_factory: Callable | None = None,
+                 breakage: BreakageHook | None = None, comm=None, progress: bool = True):
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.comm = comm
+        self.rank = comm.Get_rank() if comm is not None else 0
+        self.progress_enabled = progress and self.rank == 0
+        if session_factory is None:
+            from ..engine import LammpsSession
+            session_factory = LammpsSession
+        self._factory = session_factory
+        self.breakage = breakage
+        self.session = None
+        self.stage_reports: dict[str, dict] = {}
+        self.snapshots: list[dict] = []
+        self.events_total = 0
+        self.rng = np.random.default_rng(cfg.run.seed)
+        self.t_start = wallclock.monotonic()
+        s = cfg.specimen
+        self.area = math.pi * s.radius ** 2
+        self.dt = None
+        self.z_bottom0 = 0.0
+        self.z_top0 = s.height
+        self.mass_initial = None
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def is_root(self) -> bool:
+        return self.rank == 0
+
+    def template_values(self) -> dict:
+        cfg, s, m = self.cfg, self.cfg.specimen, self.cfg.material
+        return dict(youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
+                    restitution=m.restitution, wall_friction=m.wall_friction,
+                    cylinder_radius=s.radius, zbot0=0.0, ztop0=s.height)
+
+    def _render(self, names: list[str], values: dict) -> str:
+        return render(names, values, self.cfg.run.templates or None)
+
+    def render_all(self) -> dict[str, str]:
+        """Render every template with this config (used to validate before a run starts)."""
+        out = {}
+        for stage, (names, values) in self._stage_templates().items():
+            out[stage] = self._render(names, values)
+        return out
+
+    def _stage_templates(self) -> dict[str, tuple[list[str], dict]]:
+        s, m, n = self.cfg.specimen, self.cfg.material, self.cfg.numerics
+        dt = self.timestep_for(s.d_min / 2 * s.growth_start_fraction)
+        margin = s.d_max
+        contact = dict(youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
+                       restitution=m.restitution)
+        return {
+            "system": (["system", "walls", "integrate"],
+                       dict(box_xy=s.radius + margin, box_zlo=-margin,
+                            box_zhi=1.6 * s.height + margin,
+                            neighbor_skin=n.neighbor_skin_fraction * s.d_min,
+                            timestep=dt, thermo_every=n.thermo_every,
+                            **self.template_values())),
+            "prepare": (["contact", "specimen"],
+                        dict(contact, friction=s.friction_during_growth, density=m.density_kg_m3)),
+            "consolidate": (["contact", "consolidate"], dict(contact, friction=m.friction)),
+            "compress": (["compress"], dict(thermo_every=n.thermo_every)),
+        }
+
+    def timestep_for(self, radius_min: float) -> float:
+        m = self.cfg.material
+        return float(self.cfg.numerics.timestep_safety *
+                     rayleigh_timestep(radius_min, m.density_kg_m3, m.shear_modulus, m.poisson_ratio))
+
+    def plate_z(self, which: str) -> float:
+        return self.session.variable("pc_zbot" if which == "bottom" else "pc_ztop")
+
+    def set_plate_velocity(self, which: str, velocity: float) -> None:
+        """Continue the plate from where it is now at ``velocity`` [m/s] (no position jump)."""
+        key = "bot" if which == "bottom" else "top"
+        z = self.plate_z(which)
+        t = self.session.time
+        self.session.set_variable(f"pc_z{key}0", z)
+        self.session.set_variable(f"pc_t{key}", t)
+        self.session.set_variable(f"pc_v{key}", velocity)
+
+    def height(self) -> float:
+        return self.plate_z("top") - self.plate_z("bottom")
+
+    def plate_stresses(self) -> tuple[float, float]:
+        fb, ft = self.session.plate_forces()
+        return fb / self.area, ft / self.area
+
+    def set_timestep(self, dt: float) -> None:
+        if self.dt is None or abs(dt - self.dt) > 1e-12 * dt:
+            self.session.set_timestep(dt)
+            self.dt = dt
+
+    def _check_finite(self, stage: str, *values: float) -> None:
+        if not all(math.isfinite(v) for v in values):
+            raise RunFailed(f"{stage}: NaN or infinite stress/energy (numerical blow-up); "
+                            f"reduce [numerics].timestep_safety or the plate speed")
+
+    # ------------------------------------------------------------------ run
+    def run(self, stop_after: str | None = None) -> dict:
+        """Run the stages up to ``stop_after`` (default: all). Returns the summary dict."""
+        if stop_after is not None and stop_after not in STAGES:
+            raise ValueError(f"stop_after must be one of {STAGES}")
+        self.render_all()  # template errors surface before any file is written
+        if self.is_root:
+            write_text(self.run_dir / "config.toml", to_toml(self.cfg))
+            (self.run_dir / "snapshots").mkdir(exist_ok=True)
+        with self._factory(self.run_dir, self.comm) as session:
+            self.session = session
+            session.check_styles()
+            self.lammps_version = session.version
+            names, values = self._stage_templates()["system"]
+            session.commands(self._render(names, values))
+            self.dt = values["timestep"]
+            session.define_measurements()
+            try:
+                for stage in STAGES:
+                    getattr(self, stage)()
+                    self.write_results()
+                    if stage == stop_after:
+                        break
+            finally:
+                self.write_results()
+                self.session = None
+        return self.summary()
+
+    # ------------------------------------------------------------------ stage 1
+    def prepare(self) -> None:
+        cfg, s, m = self.cfg, self.cfg.specimen, self.cfg.material
+        session = self.session
+        v_cyl = cylinder_volume(s.radius, s.height)
+        v_solid = v_cyl / (1.0 + s.void_ratio)
+        d = sample_diameters(s.d_min, s.d_max, v_solid, self.rng)
+        r_final = d / 2
+        f0 = s.growth_start_fraction
+        centres = place_in_cylinder(f0 * r_final, s.radius, 0.0, s.height, self.rng)
+        n = len(d)
+        ids = np.arange(1, n + 1)
+        rho = m.density_kg_m3
+        self.mass_initial = float(np.sum(rho * sphere_volume(r_final)))
+        session.create_particles(ids, centres, f0 * r_final, rho * sphere_volume(f0 * r_final),
+                                 generation=np.zeros(n, np.int64), parent=np.zeros(n, np.int64),
+                                 strength=np.zeros(n), growing=np.zeros(n, np.int64))
+        names, values = self._stage_templates()["prepare"]
+        session.commands(self._render(names, values))
+        prog = Progress("prepare", self.progress_enabled)
+        k_total = s.growth_steps
+        every = s.growth_update_every
+        done = 0
+        while done < k_total:
+            step = min(every, k_total - done)
+            done += step
+            frac = f0 + (1.0 - f0) * done / k_total
+            session.set_per_atom(ids, radius=frac * r_final, mass=rho * sphere_volume(frac * r_final))
+            session.run(step)
+            prog.update(done / (k_total + s.relax_steps), particles=n, radius=f"{frac:.3f} x final")
+        relaxed = 0
+        chunk = max(1, min(s.relax_steps, 1000))
+        while relaxed < s.relax_steps:
+            step = min(chunk, s.relax_steps - relaxed)
+            session.run(step)
+            relaxed += step
+            prog.update((k_total + relaxed) / (k_total + s.relax_steps), particles=n, stage="relax")
+        particles = session.particles()
+        contacts = session.contacts(particles)
+        sb, st = self.plate_stresses()
+        side = self.side_stress(contacts, s.height)
+        ke = session.kinetic_energy()
+        self._check_finite("prepare", sb, st, ke)
+        e = void_ratio(v_cyl, float(np.sum(sphere_volume(particles.radius))))
+        self.stage_reports["prepare"] = dict(
+            particles=int(len(particles)), void_ratio_target=s.void_ratio,
+            void_ratio_after_expansion=e, stress_bottom=sb, stress_top=st, stress_side=side,
+            mean_stress=(0.5 * (sb + st) + 2 * side) / 3, kinetic_energy=ke,
+            diameter_min=float(d.min()), diameter_max=float(d.max()), steps=session.step)
+        prog.done(f"{n} particles, e = {e:.4f} (target {s.void_ratio:g}); "
+                  f"stress after expansion: plates {0.5 * (sb + st) / 1e3:.1f} kPa, "
+                  f"side {side / 1e3:.1f} kPa")
+
+    def side_stress(self, contacts: ContactTable, height: float) -> float:
+        """Mean normal stress on the side wall [Pa]: sum of normal forces / (2 pi R h)."""
+        f = contacts.normal_force[contacts.id2 == WALL_SIDE].sum()
+        return float(f / (2 * math.pi * self.cfg.specimen.radius * height))
+
+    # ------------------------------------------------------------------ stage 2
+    def consolidate(self) -> None:
+        c, s = self.cfg.consolidation, self.cfg.specimen
+        session = self.session
+        names, values = self._stage_templates()["consolidate"]
+        session.commands(self._render(names, values))
+        self.set_timestep(self.timestep_for(self._radius_min()))
+        target = c.stress
+        prog = Progress("consolidate", self.progress_enabled)
+        steps = 0
+        settled = 0
+        t_begin = session.time
+        sb, st = self.plate_stresses()
+        while steps < c.max_steps:
+            vb = -self._servo_speed(sb, target)  # bottom plate moves down to unload
+            vt = +self._servo_speed(st, target)  # top plate moves up to unload
+            self.set_plate_velocity("bottom", vb)
+            self.set_plate_velocity("top", vt)
+            session.run(c.chunk_steps)
+            steps += c.chunk_steps
+            sb, st = self.plate_stresses()
+            self._check_finite("consolidate", sb, st)
+            worst = max(abs(sb - target), abs(st - target)) / target
+            settled = settled + 1 if worst <= c.tolerance else 0
+            prog.update(min(steps / c.max_steps, 1.0) if settled == 0 else
+                        max(steps / c.max_steps, settled / c.settle_chunks),
+                        stress=f"{st / 1e3:.1f}/{sb / 1e3:.1f} kPa (target {target / 1e3:g})",
+                        height=f"{self.height() * 1e3:.3f} mm")
+            if settled >= c.settle_chunks:
+                break
+        self.set_plate_velocity("bottom", 0.0)
+        self.set_plate_velocity("top", 0.0)
+        if settled < c.settle_chunks:
+            raise RunFailed(f"consolidation did not settle within [consolidation].max_steps = "
+                            f"{c.max_steps} steps (plate stresses {sb / 1e3:.1f} and {st / 1e3:.1f} kPa, "
+                            f"target {target / 1e3:g} kPa +- {100 * c.tolerance:g} %); raise max_steps "
+                            f"or servo_speed_max_m_s")
+        h = self.height()
+        particles = session.particles()
+        contacts = session.contacts(particles)
+        side = self.side_stress(contacts, h)
+        e = void_ratio(self.area * h, self._solid_volume(particles))
+        self.z_bottom0, self.z_top0 = self.plate_z("bottom"), self.plate_z("top")
+        self.stage_reports["consolidate"] = dict(
+            stress_target=target, stress_bottom=sb, stress_top=st, stress_side=side,
+            k0=side / (0.5 * (sb + st)), void_ratio=e, height=h, steps=steps,
+            settle_time=session.time - t_begin, kinetic_energy=session.kinetic_energy())
+        prog.done(f"plates {st / 1e3:.1f}/{sb / 1e3:.1f} kPa after {steps} steps "
+                  f"({(session.time - t_begin) * 1e3:.2f} ms simulated); e = {e:.4f}, "
+                  f"h = {h * 1e3:.3f} mm, K0 = {side / (0.5 * (sb + st)):.2f}")
+
+    def _servo_speed(self, stress: float, target: float) -> float:
+        c = self.cfg.consolidation
+        v = c.servo_gain * c.servo_speed_max_m_s * (stress - target) / target
+        return float(np.clip(v, -c.servo_speed_max_m_s, c.servo_speed_max_m_s))
+
+    def _radius_min(self) -> float:
+        return float(self.session.particles().radius.min())
+
+    def _solid_volume(self, particles: ParticleState) -> float:
+        # mass / density, not 4/3 pi r^3: a growing fragment already carries its final mass
+        return float(particles.mass.sum() / self.cfg.material.density_kg_m3)
+
+    # ------------------------------------------------------------------ stage 3
+    def displacement(self) -> float:
+        return (self.z_top0 - self.plate_z("top")) + (self.plate_z("bottom") - self.z_bottom0)
+
+    def compress(self) -> None:
+        c = self.cfg.compression
+        session = self.session
+        names, values = self._stage_templates()["compress"]
+        session.commands(self._render(names, values))
+        if self.breakage is not None:
+            self.breakage.setup(self)
+        v = c.plate_speed
+        self.set_plate_velocity("bottom", +v)
+        self.set_plate_velocity("top", -v)
+        closing = 2.0 * v
+        n_snap = int(round(c.displacement / c.snapshot_interval))
+        targets = [min(c.snapshot_interval * k, c.displacement) for k in range(1, n_snap + 1)]
+        if targets[-1] < c.displacement * (1 - 1e-9):
+            targets.append(c.displacement)
+        self.prog = Progress("compress", self.progress_enabled)
+        self.take_snapshot()
+        for target in targets:
+            while True:
+                rem = target - self.displacement()
+                if rem <= 1e-12 * self.cfg.specimen.height:
+                    break
+                dt_max = self.timestep_for(self._radius_min_fast())
+                n_steps = max(1, math.ceil(rem / (closing * dt_max) - 1e-9))
+                # a time step that lands the plates exactly on the snapshot displacement
+                self.set_timestep(rem / (closing * n_steps))
+                session.run(min(c.chunk_steps, n_steps))
+                if self.breakage is not None:
+                    self.events_total += self.breakage.after_chunk(self)
+                self._progress_line()
+            self.take_snapshot()
+        self.set_plate_velocity("bottom", 0.0)
+        self.set_plate_velocity("top", 0.0)
+        last = self.snapshots[-1]
+        self.stage_reports["compress"] = dict(
+            displacement=last["displacement"], stress_vertical=last["stress_vertical"],
+            void_ratio=last["void_ratio"], particles=last["particles"], events=self.events_total,
+            steps=last["step"], snapshots=len(self.snapshots))
+        self.prog.done(f"displacement {last['displacement'] * 1e3:.3f} mm, "
+                       f"stress {last['stress_vertical'] / 1e6:.3f} MPa, e = {last['void_ratio']:.4f}, "
+                       f"{last['particles']} particles, {self.events_total} breakage events")
+
+    def _radius_min_fast(self) -> float:
+        """Smallest radius present; cached until the breakage hook changes the particles."""
+        if self.breakage is None:
+            if not hasattr(self, "_rmin_cache"):
+                self._rmin_cache = self._radius_min()
+            return self._rmin_cache
+        return self.breakage.radius_min(self) if hasattr(self.breakage, "radius_min") \
+            else self._radius_min()
+
+    def _progress_line(self) -> None:
+        c = self.cfg.compression
+        sb, st = self.plate_stresses()
+        self._check_finite("compress", sb, st)
+        d = self.displacement()
+        self.prog.update(d / c.displacement,
+                         strain=f"{100 * d / (self.z_top0 - self.z_bottom0):.2f}%",
+                         stress=f"{0.5 * (sb + st) / 1e6:.3f} MPa",
+                         particles=self.session.natoms, events=self.events_total)
+
+    def take_snapshot(self) -> dict:
+        """Record the global row and write the per-atom and per-contact files."""
+        session = self.session
+        index = len(self.snapshots)
+        particles = session.particles()
+        contacts = session.contacts(particles)
+        sb, st = self.plate_stresses()
+        h = self.height()
+        ke = session.kinetic_energy()
+        self._check_finite("compress", sb, st, ke)
+        h0 = self.z_top0 - self.z_bottom0
+        row = dict(index=index, step=session.step, time=session.time,
+                   displacement=self.displacement(), strain=self.displacement() / h0, height=h,
+                   stress_top=st, stress_bottom=sb, stress_vertical=0.5 * (sb + st),
+                   stress_side=self.side_stress(contacts, h),
+                   void_ratio=void_ratio(self.area * h, self._solid_volume(particles)),
+                   particles=len(particles), kinetic_energy=ke, timestep=self.dt,
+                   wall_time=wallclock.monotonic() - self.t_start,
+                   mass_total=float(particles.mass.sum()), events=self.events_total)
+        self.snapshots.append(row)
+        snap = self.run_dir / "snapshots"
+        session.write_atom_dump(snap / f"atoms.{index:04d}.lammpstrj")
+        if self.is_root:
+            write_contacts(snap / f"contacts.{index:04d}.txt", contacts, row["step"], row["time"])
+        self.write_results()
+        return row
+
+    # ------------------------------------------------------------------ output
+    def write_results(self) -> None:
+        if not self.is_root:
+            return
+        tables = {}
+        if self.snapshots:
+            tables["compression"] = {k: np.array([r[k] for r in self.snapshots])
+                                     for k in SNAPSHOT_UNITS}
+        if self.breakage is not None:
+            tables.update(self.breakage.tables())
+        attrs = {f"stages/{k}": v for k, v in self.stage_reports.items()}
+        attrs["run"] = dict(pycrush_version=__version__, seed=self.cfg.run.seed,
+                            lammps_version=getattr(self, "lammps_version", 0),
+                            mpi_ranks=self.comm.Get_size() if self.comm is not None else 1,
+                            mass_initial=self.mass_initial or 0.0)
+        write_results(self.run_dir / "results.h5", tables, SNAPSHOT_UNITS, attrs)
+        write_text(self.run_dir / "summary.json", json.dumps(self.summary(), indent=2, default=float))
+
+    def summary(self) -> dict:
+        return dict(name=self.cfg.run.name, run_dir=str(self.run_dir), stages=self.stage_reports,
+                    snapshots=len(self.snapshots), events=self.events_total,
+                    wall_time=wallclock.monotonic() - self.t_start)
