@@ -72,6 +72,28 @@ def _make_test(cfg, run_dir, comm, progress):
     return OedometerTest(cfg, run_dir, comm=comm, progress=progress)
 
 
+def cmd_fragments(args) -> int:
+    from .fragments import PatternError, load_pattern, study_configuration
+    try:
+        configs = [study_configuration(n) for n in (4, 9, 21, 45)]
+        configs += [load_pattern(p) for p in args.pattern or []]
+    except PatternError as exc:
+        print(f"pycrush: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print("Fragment configurations (unit parent sphere; s = phi^(-1/3) restores its volume)")
+    print(f"{'name':<16}{'fragments':>10}{'phi':>10}{'s':>10}{'r_min':>10}{'s*r_min':>10}")
+    for c in configs:
+        row = c.table_row()
+        print(f"{row['name']:<16}{row['fragments']:>10d}{row['solid_fraction']:>10.5f}"
+              f"{row['expansion_factor']:>10.5f}{row['radius_min']:>10.5f}"
+              f"{row['radius_min_expanded']:>10.5f}")
+    if args.plot:
+        from .plotting.fragments import plot_configurations
+        plot_configurations(configs, args.plot, expanded=args.expanded)
+        print(f"figure written to {args.plot}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pycrush", description=__doc__.split("\n")[0] + "\n\n" +
                                 "Exit codes: 0 success, 1 simulation failed, 2 bad input.",
@@ -88,6 +110,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this stage")
     r.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     r.set_defaults(func=cmd_run)
+    f = sub.add_parser("fragments", help="table (and figure) of the fragment configurations",
+                       description="Print the Apollonian configurations of 4, 9, 21 and 45 fragments "
+                                   "(and any user pattern files): count, solid fraction phi, "
+                                   "expansion factor s, smallest radius.")
+    f.add_argument("--plot", metavar="PNG", help="draw the configurations in 3D into this PNG")
+    f.add_argument("--expanded", action="store_true", help="draw radii after expansion (s r)")
+    f.add_argument("--pattern", action="append", metavar="FILE",
+                   help="also show a user pattern (JSON or CSV of x,y,z,r); repeatable")
+    f.set_defaults(func=cmd_fragments)
     return p
 
 

@@ -1,0 +1,1 @@
+"""Figures: plot_*(data, ax=None) -> Figure. Draws, never computes."""
