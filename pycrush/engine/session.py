@@ -156,6 +156,7 @@ class LammpsSession:
             pre = self._dirty
         self.command(f"run {int(steps)} pre {'yes' if pre else 'no'} post no")
         self._dirty = False
+        self._needs_setup = False
 
     def set_variable(self, name: str, value: float) -> None:
         """Change an internal-style LAMMPS variable (no command echo needed: exact value)."""
@@ -186,14 +187,18 @@ class LammpsSession:
         """Computes pycrush reads (IDs prefixed pc_). Their cost is paid only when read."""
         if self._computes_defined:
             return
-        for c in ("compute pc_pair all pair/local force dx dy dz cutoff radius",
-                  "compute pc_pairid all property/local patom1 patom2 cutoff radius",
-                  "compute pc_ke all ke",
-                  "compute pc_erot all erotate/sphere",
-                  "compute pc_fz_top all reduce sum f_pc_wall_top[4]",
-                  "compute pc_fz_bottom all reduce sum f_pc_wall_bottom[4]"):
+        # walls are optional (e.g. a test of two free spheres); those defined are measured
+        self._walls = {w: f for w, f in WALL_FIXES.items() if self.lmp.has_id("fix", f)}
+        cmds = ["compute pc_pair all pair/local force dx dy dz cutoff radius",
+                "compute pc_pairid all property/local patom1 patom2 cutoff radius",
+                "compute pc_ke all ke",
+                "compute pc_erot all erotate/sphere"]
+        cmds += [f"compute pc_fz_{w} all reduce sum f_{self._walls[w]}[4]"
+                 for w in ("top", "bottom") if w in self._walls]
+        for c in cmds:
             self.command(c)
         self._computes_defined = True
+        self._needs_setup = True  # local computes need an initialised neighbour list
 
     def _global_scalar(self, cid: str) -> float:
         lm = self._lm
@@ -244,8 +249,11 @@ class LammpsSession:
 
     def _local_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         lm = self._lm
-        data = self.lmp.numpy.extract_compute("pc_pair", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
-        ids = self.lmp.numpy.extract_compute("pc_pairid", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
+        try:
+            data = self.lmp.numpy.extract_compute("pc_pair", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
+            ids = self.lmp.numpy.extract_compute("pc_pairid", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
+        except Exception as exc:  # noqa: BLE001 - LAMMPS' bare Exception
+            raise EngineError(f"LAMMPS: {str(exc).strip()} (reading contacts)") from None
         if data is None or ids is None or len(data) == 0:
             return np.zeros((0, 4)), np.zeros((0, 2), np.int64)
         return np.array(data, copy=True), np.array(ids, dtype=np.int64, copy=True)
@@ -268,6 +276,8 @@ class LammpsSession:
         Reads the state of the last completed step; call after a run.
         """
         self.define_measurements()
+        if getattr(self, "_needs_setup", False):
+            self.command("run 0 post no")
         if particles is None:
             particles = self.particles()
         data, ids = self._local_pairs()
@@ -286,7 +296,7 @@ class LammpsSession:
             overlap = r1 + r2 - dist
             point = particles.position[k1] - n * (r1 - 0.5 * overlap)[:, None]
             tables.append(ContactTable(ids[:, 0], ids[:, 1], fn, n, point))
-        for wall, fix_id in WALL_FIXES.items():
+        for wall, fix_id in self._walls.items():
             w = self._gather(self._local_wall(fix_id))
             if not len(w):
                 continue

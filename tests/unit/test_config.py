@@ -1,0 +1,57 @@
+"""Configuration validation: every bad input gives a one-line error naming the key."""
+import pytest
+
+from pycrush.config import ConfigError, config_from_dict, load_config, to_toml
+import tomllib
+
+
+def test_shipped_inputs_load(root):
+    for name in ("small.toml", "paper.toml"):
+        cfg = load_config(root / "inputs" / name)
+        assert cfg.specimen.void_ratio == 0.63
+    paper = load_config(root / "inputs" / "paper.toml")
+    s, m, c = paper.specimen, paper.material, paper.compression
+    assert (s.cylinder_diameter_mm, s.height_mm) == (60.0, 15.0)
+    assert (s.particle_diameter_min_mm, s.particle_diameter_max_mm) == (2.5, 5.0)
+    assert m.shear_modulus == 3.0e9 and m.poisson_ratio == 0.3 and m.friction == 0.577
+    assert m.density_kg_m3 == 2650.0 and m.youngs_modulus == pytest.approx(7.8e9)
+    assert paper.consolidation.stress == 1e5
+    assert c.plate_speed == 0.01 and c.displacement == pytest.approx(3.75e-3)
+    assert c.snapshot_interval == pytest.approx(0.375e-3)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"specimen": {"diameter": 5.0}}, r"\[specimen\]\.diameter: unknown key"),
+    ({"specimens": {}}, r"\[specimens\]: unknown section"),
+    ({"specimen": {"particle_diameter_min_mm": -1.0}}, r"\[specimen\]\.particle_diameter_min_mm = -1.0: must be a float in \(0"),
+    ({"specimen": {"particle_diameter_min_mm": 6.0}}, r"particle_diameter_min_mm = 6: must be <= \[specimen\]\.particle_diameter_max_mm"),
+    ({"specimen": {"void_ratio": 0.2}}, r"\[specimen\]\.void_ratio = 0.2: must be a float in \(0.35, 2\]"),
+    ({"specimen": {"void_ratio": "high"}}, r"\[specimen\]\.void_ratio = 'high'"),
+    ({"specimen": {"growth_steps": 1.5}}, r"\[specimen\]\.growth_steps = 1.5: must be a int"),
+    ({"material": {"poisson_ratio": 0.5}}, r"\[material\]\.poisson_ratio = 0.5: must be a float in \[0, 0.5\)"),
+    ({"numerics": {"timestep_safety": 1.5}}, r"\[numerics\]\.timestep_safety = 1.5: must be a float in \(0, 1\]"),
+    ({"specimen": {"size_distribution": "weibull"}}, r"size_distribution = 'weibull': must be one of 'uniform_number'"),
+    ({"specimen": {"height_mm": 6.0}}, r"\[specimen\]\.height_mm = 6: must be >= 2 x"),
+    ({"compression": {"displacement_mm": 14.0}}, r"\[compression\]\.displacement_mm = 14: must be <"),
+    ({"specimen": {"growth_start_fraction": 0.9}}, r"growth_start_fraction = 0.9: .*solid fraction"),
+    ({"run": {"seed": True}}, r"\[run\]\.seed = True"),
+])
+def test_bad_inputs_name_the_key(data, message):
+    with pytest.raises(ConfigError, match=message) as exc:
+        config_from_dict(data)
+    assert "\n" not in str(exc.value)
+
+
+def test_unreadable_and_invalid_toml(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[specimen\nheight_mm = 3")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+
+
+def test_resolved_config_round_trips(root):
+    cfg = load_config(root / "inputs" / "small.toml")
+    again = config_from_dict(tomllib.loads(to_toml(cfg)))
+    assert again.as_dict() == cfg.as_dict()

@@ -1,0 +1,43 @@
+import numpy as np
+import pytest
+
+from pycrush.mechanics import cylinder_volume, rayleigh_timestep, sphere_volume, void_ratio
+from pycrush.protocol.packing import PackingError, place_in_cylinder, sample_diameters
+
+
+def test_rayleigh_timestep_by_hand():
+    # pi * 1.25e-3 * sqrt(2650 / 3e9) / (0.1631 * 0.3 + 0.8766)
+    hand = 3.14159265358979 * 1.25e-3 * (2650 / 3e9) ** 0.5 / 0.92553
+    assert rayleigh_timestep(1.25e-3, 2650, 3e9, 0.3) == pytest.approx(hand, rel=1e-12)
+    assert rayleigh_timestep(1.25e-3, 2650, 3e9, 0.3) == pytest.approx(4.0e-6, rel=0.01)
+
+
+def test_void_ratio_from_volumes():
+    v = cylinder_volume(0.03, 0.015)
+    assert v == pytest.approx(np.pi * 9e-4 * 0.015)
+    assert void_ratio(v, v / 1.63) == pytest.approx(0.63, abs=1e-14)
+    with pytest.raises(ValueError):
+        void_ratio(1.0, 0.0)
+
+
+def test_diameters_fill_the_solid_volume_exactly():
+    rng = np.random.default_rng(3)
+    v_solid = cylinder_volume(0.02, 0.012) / 1.63
+    d = sample_diameters(2.5e-3, 5e-3, v_solid, rng)
+    assert np.sum(sphere_volume(d / 2)) == pytest.approx(v_solid, rel=1e-12)
+    assert d.min() >= 2.5e-3 and d.max() <= 5e-3
+    # uniform by number: the mean is near the middle of the range
+    assert abs(d.mean() - 3.75e-3) < 0.25e-3
+
+
+def test_placement_does_not_overlap_and_stays_inside():
+    rng = np.random.default_rng(4)
+    r = rng.uniform(0.6e-3, 1.25e-3, 300)
+    c = place_in_cylinder(r, 0.02, 0.0, 0.012, rng)
+    d = np.linalg.norm(c[:, None] - c[None], axis=-1) - (r[:, None] + r[None])
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 0
+    assert np.all(np.hypot(c[:, 0], c[:, 1]) + r <= 0.02 + 1e-15)
+    assert np.all(c[:, 2] - r >= 0) and np.all(c[:, 2] + r <= 0.012)
+    with pytest.raises(PackingError, match="does not fit"):
+        place_in_cylinder(np.array([0.03]), 0.02, 0, 0.1, rng)
