@@ -32,6 +32,7 @@ def _prepare_run_dir(run_dir: Path, overwrite: bool, is_root: bool) -> None:
 def cmd_run(args) -> int:
     from .config import ConfigError, load_config
     from .engine.session import mpi_world
+    from .fragments import PatternError
     from .templates import TemplateError
 
     comm = mpi_world()
@@ -44,7 +45,7 @@ def cmd_run(args) -> int:
         _prepare_run_dir(run_dir, args.overwrite, is_root)
         if comm is not None:
             comm.Barrier()
-    except (ConfigError, TemplateError, BadInput) as exc:
+    except (ConfigError, TemplateError, PatternError, BadInput) as exc:
         if is_root:
             print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -132,6 +132,50 @@ class NumericsSection:
     thermo_every: int = _spec(1000, lo=1)
 
 
+@dataclass(frozen=True)
+class BreakageSection:
+    enabled: bool = _spec(False, doc="break particles during compression")
+    configuration: int = _spec(4, choices=(4, 9, 21, 45), doc="Apollonian fragments per breakage")
+    pattern_file: str = _spec("", doc="user fragment pattern (JSON/CSV of x,y,z,r); overrides configuration")
+    check_interval: int = _spec(100, lo=1, doc="steps between breakage checks")
+    ramp_steps: int = _spec(2000, lo=1, doc="steps over which fragment radii grow to s x inscribed")
+    ramp_update_every: int = _spec(10, lo=1, doc="steps between radius updates of growing fragments")
+    strength_mpa: float = _spec(3000.0, lo=0.0, lo_open=True, doc="sigma_lim0: strength at d0")
+    reference_diameter_mm: float = _spec(3.0, lo=0.0, lo_open=True, doc="d0")
+    weibull_modulus: float = _spec(10.0, lo=0.0, lo_open=True, doc="m (size effect exponent -3/m)")
+    strength_distribution: str = _spec("size_mean", choices=("size_mean", "weibull"),
+                                       doc="size_mean: every particle the mean of its size (paper); "
+                                           "weibull: own draw whose mean follows the size law")
+    grain_youngs_modulus_gpa: float = _spec(94.5, lo=0.0, lo_open=True,
+                                            doc="modulus of the grain mineral in A_F (quartz 94.5)")
+    grain_poisson_ratio: float = _spec(0.08, lo=0.0, hi=0.5, hi_open=True, doc="quartz 0.08")
+    area_radius: str = _spec("particle", choices=("contact", "particle"),
+                             doc="R in the Hertz area: the particle's own R (its platen crushing "
+                                 "load, the default) or R* of each contact")
+    comminution_limit: float = _spec(0.25, lo=0.0, hi=1.0,
+                                     doc="d_limit / d_min of the initial specimen; smaller never break")
+    adaptive_timestep: bool = _spec(True, doc="recompute the Rayleigh step after each breakage batch")
+    ramp_energy_factor: float = _spec(1.0, lo=0.0, lo_open=True,
+                                      doc="warn when the kinetic energy at the end of a ramp exceeds "
+                                          "this x the work the plates do during one ramp")
+    seed: int = _spec(1, lo=0, doc="seed of orientations and Weibull draws")
+    verify_decisions: bool = _spec(False, doc="debug: at every check also assess all contacts "
+                                              "gathered on every rank and stop if the distributed "
+                                              "decision differs (costly; for MPI tests)")
+
+    @property
+    def strength(self) -> float:
+        return 1e6 * self.strength_mpa
+
+    @property
+    def reference_diameter(self) -> float:
+        return 1e-3 * self.reference_diameter_mm
+
+    @property
+    def grain_youngs_modulus(self) -> float:
+        return 1e9 * self.grain_youngs_modulus_gpa
+
+
 SECTIONS = {
     "run": RunSection,
     "specimen": SpecimenSection,
@@ -139,6 +183,7 @@ SECTIONS = {
     "consolidation": ConsolidationSection,
     "compression": CompressionSection,
     "numerics": NumericsSection,
+    "breakage": BreakageSection,
 }
 
 
@@ -150,6 +195,7 @@ class Config:
     consolidation: ConsolidationSection = ConsolidationSection()
     compression: CompressionSection = CompressionSection()
     numerics: NumericsSection = NumericsSection()
+    breakage: BreakageSection = BreakageSection()
     source: str = ""  # path of the TOML file it came from, "" if built in code
 
     def run_dir(self) -> Path:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Iterable
 
@@ -96,6 +97,8 @@ class LammpsSession:
             kw["comm"] = comm
         self.lmp = lm.lammps(**kw)
         self._dirty = True  # atoms/radii changed since the last run: the next run needs 'pre yes'
+        self.run_seconds = 0.0   # wall time spent inside LAMMPS 'run' (for overhead benchmarks)
+        self.run_calls = 0
         self._computes_defined = False
 
     # ---------------------------------------------------------------- lifecycle
@@ -154,7 +157,10 @@ class LammpsSession:
             return
         if pre is None:
             pre = self._dirty
+        t0 = time.perf_counter()
         self.command(f"run {int(steps)} pre {'yes' if pre else 'no'} post no")
+        self.run_seconds += time.perf_counter() - t0
+        self.run_calls += 1
         self._dirty = False
         self._needs_setup = False
 
@@ -230,6 +236,16 @@ class LammpsSession:
             return np.zeros((n, width) if width > 1 else n, dtype)
         return np.array(a[:n], dtype=dtype, copy=True)
 
+    def _lookup(self, ids_sorted_order, ids_table: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+        """Row in ``ids_table`` of every id in ``wanted`` (-1 if absent), vectorised."""
+        order = ids_sorted_order
+        pos = np.searchsorted(ids_table[order], wanted)
+        pos = np.clip(pos, 0, max(len(order) - 1, 0))
+        if len(order) == 0:
+            return np.full(len(wanted), -1, np.int64)
+        rows = order[pos]
+        return np.where(ids_table[rows] == wanted, rows, -1)
+
     def particles(self) -> ParticleState:
         """All particles (gathered, sorted by id)."""
         n = self._nlocal()
@@ -282,7 +298,12 @@ class LammpsSession:
             particles = self.particles()
         data, ids = self._local_pairs()
         data, ids = self._gather(data), self._gather(ids)
-        index = {int(i): k for k, i in enumerate(particles.id)}
+        # particles.id is sorted: rows by binary search
+        def rows(ids):
+            k = np.searchsorted(particles.id, ids)
+            if np.any(k >= len(particles.id)) or np.any(particles.id[np.minimum(k, len(particles.id) - 1)] != ids):
+                raise EngineError("contact with an unknown particle id")
+            return k
         tables = []
         if len(data):
             fn, d = data[:, 0], data[:, 1:4]
@@ -290,8 +311,7 @@ class LammpsSession:
             fn, d, ids = fn[keep], d[keep], ids[keep]
             dist = np.linalg.norm(d, axis=1)
             n = d / dist[:, None]                              # from particle 2 to particle 1
-            k1 = np.fromiter((index[int(i)] for i in ids[:, 0]), np.int64, len(ids))
-            k2 = np.fromiter((index[int(i)] for i in ids[:, 1]), np.int64, len(ids))
+            k1, k2 = rows(ids[:, 0]), rows(ids[:, 1])
             r1, r2 = particles.radius[k1], particles.radius[k2]
             overlap = r1 + r2 - dist
             point = particles.position[k1] - n * (r1 - 0.5 * overlap)[:, None]
@@ -302,7 +322,7 @@ class LammpsSession:
                 continue
             pid = w[:, 0].astype(np.int64)
             force, point = w[:, 1:4], w[:, 4:7]
-            k = np.fromiter((index[int(i)] for i in pid), np.int64, len(pid))
+            k = rows(pid)
             arm = particles.position[k] - point
             n = arm / np.linalg.norm(arm, axis=1)[:, None]      # from wall to particle
             fn = np.einsum("ij,ij->i", force, n)
@@ -310,6 +330,77 @@ class LammpsSession:
             tables.append(ContactTable(pid[keep], np.full(keep.sum(), WALL_CODES[wall], np.int64),
                                        fn[keep], n[keep], point[keep]))
         return ContactTable.concatenate(tables)
+
+    def allgather(self, obj):
+        """Every rank's ``obj`` as a list (a one-element list in serial runs)."""
+        return [obj] if self.comm is None else self.comm.allgather(obj)
+
+    def particles_by_id(self, ids: np.ndarray) -> ParticleState:
+        """The particles ``ids`` (gathered from the ranks that own them), sorted by id."""
+        ids = np.asarray(ids, np.int64)
+        n = self._nlocal()
+        local_ids = self._atom("id", n, dtype=np.int64)
+        keep = np.isin(local_ids, ids)
+        fields = dict(id=("id", 1, np.int64), position=("x", 3, float), velocity=("v", 3, float),
+                      omega=("omega", 3, float), radius=("radius", 1, float),
+                      mass=("rmass", 1, float), generation=("i_generation", 1, np.int64),
+                      parent=("i_parent", 1, np.int64), strength=("d_strength", 1, float),
+                      growing=("i_growing", 1, np.int64))
+        local = {k: self._atom(name, n, w, dt)[keep] for k, (name, w, dt) in fields.items()}
+        if self.comm is not None:
+            local = {k: self._gather(v) for k, v in local.items()}
+        return ParticleState(**local).sorted()
+
+    def local_contact_ends(self) -> dict[str, np.ndarray]:
+        """This rank's contact ends for the breakage criterion (no communication).
+
+        One row per (particle, contact): a pair contact gives two rows (one per particle),
+        a wall contact one. Partners may be ghost atoms, whose radius, strength and growing
+        flag LAMMPS keeps on this rank (fix pc_state has 'ghost yes').
+        Keys: pid, other (id or wall code), force [N], r_particle, r_other [m], strength [Pa],
+        growing.
+        """
+        self.define_measurements()
+        if getattr(self, "_needs_setup", False):
+            self.command("run 0 post no")
+        nlocal = self._nlocal()
+        nall = nlocal + int(self.lmp.extract_setting("nghost"))
+        def per_atom(name, dtype=float):
+            a = self.lmp.numpy.extract_atom(name, nelem=nall)
+            return np.zeros(0, dtype) if a is None else np.asarray(a[:nall], dtype)
+        ids_all = per_atom("id", np.int64)
+        order = np.argsort(ids_all)
+        radius, strength = per_atom("radius"), per_atom("d_strength")
+        growing = per_atom("i_growing", np.int64)
+        data, pids = self._local_pairs()
+        parts = []
+        if len(data):
+            fn = data[:, 0]
+            keep = fn > 0.0
+            fn, pids = fn[keep], pids[keep]
+            k1 = self._lookup(order, ids_all, pids[:, 0])
+            k2 = self._lookup(order, ids_all, pids[:, 1])
+            for a, b, ka, kb in ((pids[:, 0], pids[:, 1], k1, k2), (pids[:, 1], pids[:, 0], k2, k1)):
+                parts.append(dict(pid=a, other=b, force=fn, r_particle=radius[ka],
+                                  r_other=radius[kb], strength=strength[ka], growing=growing[ka]))
+        x = per_atom("x").reshape(-1, 3) if nall else np.zeros((0, 3))
+        for wall, fix_id in self._walls.items():
+            w = self._local_wall(fix_id)
+            if not len(w):
+                continue
+            pid = w[:, 0].astype(np.int64)
+            k = self._lookup(order, ids_all, pid)
+            arm = x[k] - w[:, 4:7]
+            fn = np.einsum("ij,ij->i", w[:, 1:4], arm / np.linalg.norm(arm, axis=1)[:, None])
+            keep = fn > 0
+            parts.append(dict(pid=pid[keep], other=np.full(keep.sum(), WALL_CODES[wall], np.int64),
+                              force=fn[keep], r_particle=radius[k][keep],
+                              r_other=np.zeros(keep.sum()), strength=strength[k][keep],
+                              growing=growing[k][keep]))
+        keys = ("pid", "other", "force", "r_particle", "r_other", "strength", "growing")
+        if not parts:
+            return {k: np.zeros(0, np.int64 if k in ("pid", "other", "growing") else float) for k in keys}
+        return {k: np.concatenate([p[k] for p in parts]) for k in keys}
 
     # ---------------------------------------------------------------- changing atoms
     def create_particles(self, ids: np.ndarray, position: np.ndarray, radius: np.ndarray,
@@ -337,12 +428,13 @@ class LammpsSession:
                           strength=strength, growing=growing)
 
     def set_per_atom(self, ids: np.ndarray, radius=None, mass=None, generation=None,
-                     parent=None, strength=None, growing=None) -> None:
+                     parent=None, strength=None, growing=None, omega=None) -> None:
         """Set per-atom values of the particles ``ids`` (those owned by this rank)."""
         ids = np.asarray(ids, np.int64)
         nlocal = self._nlocal()
-        local_index = np.array([self.lmp.map_atom(int(i)) for i in ids], np.int64)
-        mine = (local_index >= 0) & (local_index < nlocal)
+        local_ids = self._atom("id", nlocal, dtype=np.int64)
+        local_index = self._lookup(np.argsort(local_ids), local_ids, ids)
+        mine = local_index >= 0
         li = local_index[mine]
         for name, values in (("radius", radius), ("rmass", mass), ("i_generation", generation),
                              ("i_parent", parent), ("d_strength", strength), ("i_growing", growing)):
@@ -352,6 +444,9 @@ class LammpsSession:
             if len(li):
                 arr = self.lmp.numpy.extract_atom(name)
                 arr[li] = values
+        if omega is not None and len(li):
+            arr = self.lmp.numpy.extract_atom("omega")
+            arr[li] = np.asarray(omega, float).reshape(len(ids), 3)[mine]
         self._dirty = True
 
     def delete_particles(self, ids: Iterable[int]) -> None:

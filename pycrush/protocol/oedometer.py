@@ -47,7 +47,11 @@ class BreakageHook(Protocol):
 
     def setup(self, test: "OedometerTest") -> None: ...
 
-    def after_chunk(self, test: "OedometerTest") -> int: ...
+    def chunk_steps(self) -> int: ...
+
+    def after_chunk(self, test: "OedometerTest", steps: int) -> int: ...
+
+    def radius_min(self, test: "OedometerTest") -> float: ...
 
     def tables(self) -> dict[str, dict[str, np.ndarray]]: ...
 
@@ -83,6 +87,9 @@ class OedometerTest:
             from ..engine import LammpsSession
             session_factory = LammpsSession
         self._factory = session_factory
+        if breakage is None and cfg.breakage.enabled:
+            from ..breakage.controller import BreakageController
+            breakage = BreakageController(cfg)   # a bad pattern file fails here, before any file
         self.breakage = breakage
         self.session = None
         self.stage_reports: dict[str, dict] = {}
@@ -110,6 +117,11 @@ class OedometerTest:
 
     def _render(self, names: list[str], values: dict) -> str:
         return render(names, values, self.cfg.run.templates or None)
+
+    def apply_templates(self, stage: str) -> None:
+        """Render and send the templates of ``stage`` (system, prepare, consolidate, compress)."""
+        names, values = self._stage_templates()[stage]
+        self.session.commands(self._render(names, values))
 
     def render_all(self) -> dict[str, str]:
         """Render every template with this config (used to validate before a run starts)."""
@@ -216,8 +228,7 @@ class OedometerTest:
         session.create_particles(ids, centres, f0 * r_final, rho * sphere_volume(f0 * r_final),
                                  generation=np.zeros(n, np.int64), parent=np.zeros(n, np.int64),
                                  strength=np.zeros(n), growing=np.zeros(n, np.int64))
-        names, values = self._stage_templates()["prepare"]
-        session.commands(self._render(names, values))
+        self.apply_templates("prepare")
         prog = Progress("prepare", self.progress_enabled)
         k_total = s.growth_steps
         every = s.growth_update_every
@@ -261,8 +272,7 @@ class OedometerTest:
     def consolidate(self) -> None:
         c, s = self.cfg.consolidation, self.cfg.specimen
         session = self.session
-        names, values = self._stage_templates()["consolidate"]
-        session.commands(self._render(names, values))
+        self.apply_templates("consolidate")
         self.set_timestep(self.timestep_for(self._radius_min()))
         target = c.stress
         prog = Progress("consolidate", self.progress_enabled)
@@ -327,8 +337,8 @@ class OedometerTest:
     def compress(self) -> None:
         c = self.cfg.compression
         session = self.session
-        names, values = self._stage_templates()["compress"]
-        session.commands(self._render(names, values))
+        self.apply_templates("compress")
+        t_stage, run0, calls0 = wallclock.monotonic(), session.run_seconds, session.run_calls
         if self.breakage is not None:
             self.breakage.setup(self)
         v = c.plate_speed
@@ -341,6 +351,7 @@ class OedometerTest:
             targets.append(c.displacement)
         self.prog = Progress("compress", self.progress_enabled)
         self.take_snapshot()
+        since_progress = 0
         for target in targets:
             while True:
                 rem = target - self.displacement()
@@ -350,10 +361,15 @@ class OedometerTest:
                 n_steps = max(1, math.ceil(rem / (closing * dt_max) - 1e-9))
                 # a time step that lands the plates exactly on the snapshot displacement
                 self.set_timestep(rem / (closing * n_steps))
-                session.run(min(c.chunk_steps, n_steps))
+                chunk = self.breakage.chunk_steps() if self.breakage is not None else c.chunk_steps
+                steps = min(chunk, n_steps)
+                session.run(steps)
                 if self.breakage is not None:
-                    self.events_total += self.breakage.after_chunk(self)
-                self._progress_line()
+                    self.events_total += self.breakage.after_chunk(self, steps)
+                since_progress += steps
+                if since_progress >= c.chunk_steps:
+                    since_progress = 0
+                    self._progress_line()
             self.take_snapshot()
         self.set_plate_velocity("bottom", 0.0)
         self.set_plate_velocity("top", 0.0)
@@ -361,7 +377,9 @@ class OedometerTest:
         self.stage_reports["compress"] = dict(
             displacement=last["displacement"], stress_vertical=last["stress_vertical"],
             void_ratio=last["void_ratio"], particles=last["particles"], events=self.events_total,
-            steps=last["step"], snapshots=len(self.snapshots))
+            steps=last["step"], snapshots=len(self.snapshots),
+            wall_time=wallclock.monotonic() - t_stage, lammps_run_time=session.run_seconds - run0,
+            run_calls=session.run_calls - calls0)
         self.prog.done(f"displacement {last['displacement'] * 1e3:.3f} mm, "
                        f"stress {last['stress_vertical'] / 1e6:.3f} MPa, e = {last['void_ratio']:.4f}, "
                        f"{last['particles']} particles, {self.events_total} breakage events")
@@ -372,8 +390,7 @@ class OedometerTest:
             if not hasattr(self, "_rmin_cache"):
                 self._rmin_cache = self._radius_min()
             return self._rmin_cache
-        return self.breakage.radius_min(self) if hasattr(self.breakage, "radius_min") \
-            else self._radius_min()
+        return self.breakage.radius_min(self)
 
     def _progress_line(self) -> None:
         c = self.cfg.compression
@@ -427,7 +444,8 @@ class OedometerTest:
                             lammps_version=getattr(self, "lammps_version", 0),
                             mpi_ranks=self.comm.Get_size() if self.comm is not None else 1,
                             mass_initial=self.mass_initial or 0.0)
-        write_results(self.run_dir / "results.h5", tables, SNAPSHOT_UNITS, attrs)
+        units = dict(SNAPSHOT_UNITS, **getattr(self.breakage, "units", {}))
+        write_results(self.run_dir / "results.h5", tables, units, attrs)
         write_text(self.run_dir / "summary.json", json.dumps(self.summary(), indent=2, default=float))
 
     def summary(self) -> dict:
