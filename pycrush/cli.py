@@ -95,6 +95,39 @@ def cmd_fragments(args) -> int:
     return EXIT_OK
 
 
+def cmd_analyze(args) -> int:
+    from .analysis.run import AnalysisError, analyze_run
+    try:
+        for d in args.run_dir:
+            analyze_run(d, progress=not args.quiet)
+    except (AnalysisError, OSError) as exc:
+        print(f"pycrush: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def cmd_report(args) -> int:
+    from .analysis.report import write_report
+    from .analysis.run import AnalysisError, analyze_run, load_analysis
+    from .plotting.study import write_figures
+    runs, dirs = {}, {}
+    try:
+        for d in args.run_dir:
+            d = Path(d)
+            if not (d / "analysis.h5").is_file() or args.reanalyze:
+                analyze_run(d, progress=not args.quiet)
+            label = d.name if d.name not in runs else str(d)
+            runs[label], dirs[label] = load_analysis(d), d
+    except (AnalysisError, OSError) as exc:
+        print(f"pycrush: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out)
+    figures = write_figures(runs, out)
+    report = write_report(runs, dirs, out, figures)
+    print(f"pycrush: report written to {report} ({len(figures)} figure files)")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pycrush", description=__doc__.split("\n")[0] + "\n\n" +
                                 "Exit codes: 0 success, 1 simulation failed, 2 bad input.",
@@ -120,6 +153,21 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--pattern", action="append", metavar="FILE",
                    help="also show a user pattern (JSON or CSV of x,y,z,r); repeatable")
     f.set_defaults(func=cmd_fragments)
+    a = sub.add_parser("analyze", help="build analysis.h5 of run folders from their files",
+                       description="Read each run's snapshot dumps (MDAnalysis) and contact files into "
+                                   "RUN_DIR/analysis.h5: gradations, fractal dimension, B_r, particle "
+                                   "stress, fabric, roses, PDFs, generation tables. Idempotent.")
+    a.add_argument("run_dir", nargs="+")
+    a.add_argument("--quiet", "-q", action="store_true")
+    a.set_defaults(func=cmd_analyze)
+    rp = sub.add_parser("report", help="figures (PNG+PDF) and a markdown report of one or more runs",
+                        description="Overlay the measurements of the given runs (analysed first when "
+                                    "needed) and write figures and report.md into --out.")
+    rp.add_argument("run_dir", nargs="+")
+    rp.add_argument("--out", required=True, help="output folder")
+    rp.add_argument("--reanalyze", action="store_true", help="rebuild analysis.h5 even if present")
+    rp.add_argument("--quiet", "-q", action="store_true")
+    rp.set_defaults(func=cmd_report)
     return p
 
 

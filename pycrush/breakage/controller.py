@@ -22,7 +22,8 @@ from .criterion import Assessment, assess, effective_modulus
 from .replacement import plan_replacement, ramp_radius
 from .strength import particle_strengths
 
-EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "parent_id": "", "generation": "",
+EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
+               "parent_id": "", "generation": "",
                "parent_diameter": "m", "force": "N", "force_limit": "N", "ratio": "",
                "contact": "0 particle, -1 bottom, -2 top, -3 side", "other_id": "",
                "fragments": "", "first_fragment_id": ""}
@@ -213,9 +214,11 @@ class BreakageController:
                                  start=session.step, check=row))
         m = self.fragments.count
         disp = test.displacement()
+        stress = float(np.mean(test.plate_stresses()))
         for k, pid in enumerate(parents.id):
             self.events.append(dict(
-                step=session.step, time=session.time, displacement=disp, parent_id=int(pid),
+                step=session.step, time=session.time, displacement=disp, stress_vertical=stress,
+                parent_id=int(pid),
                 generation=int(parents.generation[k]), parent_diameter=2 * float(parents.radius[k]),
                 force=float(force[k]), force_limit=float(flim[k]), ratio=float(ratio[k]),
                 contact=int(min(other[k], 0)), other_id=int(other[k]), fragments=m,

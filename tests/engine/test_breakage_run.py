@@ -7,21 +7,6 @@ from pycrush.io.store import read_attrs, read_table
 pytestmark = pytest.mark.lammps
 
 
-@pytest.fixture(scope="module")
-def breakage_run(tmp_path_factory):
-    from pathlib import Path
-    from pycrush.config import load_config
-    from pycrush.protocol.oedometer import OedometerTest
-    cfg = load_config(Path(__file__).parent.parent / "data" / "tiny_breakage.toml")
-    run_dir = tmp_path_factory.mktemp("breakage")
-    test = OedometerTest(cfg, run_dir, progress=False)
-    test.run()
-    h5 = run_dir / "results.h5"
-    return dict(cfg=cfg, test=test, run_dir=run_dir, comp=read_table(h5, "compression"),
-                events=read_table(h5, "events"), checks=read_table(h5, "checks"),
-                attrs=read_attrs(h5, "run"))
-
-
 def _dump(path):
     lines = open(path).read().splitlines()
     n = int(lines[lines.index("ITEM: NUMBER OF ATOMS") + 1])

@@ -1,0 +1,1 @@
+"""Measurements of a run (pure numpy): one module per quantity, equation in the docstring."""

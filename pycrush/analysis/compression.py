@@ -1,0 +1,46 @@
+r"""One-dimensional compression curve e(log10 sigma_v) and its yield stress p_y.
+
+Methods (``method=``):
+- ``"bilinear"`` (default): two straight lines e = a + b log10 sigma fitted by least squares
+  to the points before and after a split point; the split with the smallest total squared
+  error wins, and p_y is where the two lines intersect (the usual construction for the
+  yield of a crushable sand, cf. Casagrande's for clays).
+- ``"max_curvature"``: p_y at the largest curvature kappa = |e''| / (1 + e'^2)^(3/2) of a
+  smoothing spline through e(log10 sigma).
+Only points with sigma above the consolidation stress are used.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+METHODS = ("bilinear", "max_curvature")
+
+
+def yield_stress(stress, void_ratio, method: str = "bilinear", min_points: int = 3) -> float:
+    s = np.asarray(stress, float)
+    e = np.asarray(void_ratio, float)
+    keep = s > 0
+    x, e = np.log10(s[keep]), e[keep]
+    order = np.argsort(x)
+    x, e = x[order], e[order]
+    if method == "bilinear":
+        best = (np.inf, np.nan)
+        for k in range(min_points, len(x) - min_points + 1):
+            p1 = np.polyfit(x[:k], e[:k], 1)
+            p2 = np.polyfit(x[k:], e[k:], 1)
+            sse = np.sum((np.polyval(p1, x[:k]) - e[:k]) ** 2) + np.sum((np.polyval(p2, x[k:]) - e[k:]) ** 2)
+            if sse < best[0] and abs(p1[0] - p2[0]) > 1e-12:
+                xi = (p2[1] - p1[1]) / (p1[0] - p2[0])
+                best = (sse, xi)
+        return float(10 ** best[1]) if np.isfinite(best[1]) else np.nan
+    if method == "max_curvature":
+        from scipy.interpolate import UnivariateSpline
+        if len(x) < 5:
+            return np.nan
+        spl = UnivariateSpline(x, e, k=4, s=len(x) * np.var(e) * 1e-4)
+        xs = np.linspace(x[0], x[-1], 500)
+        d1, d2 = spl.derivative(1)(xs), spl.derivative(2)(xs)
+        kappa = np.abs(d2) / (1 + d1 ** 2) ** 1.5
+        inner = slice(25, -25)   # the spline's ends are poorly constrained
+        return float(10 ** xs[inner][np.argmax(kappa[inner])])
+    raise ValueError(f"method must be one of {METHODS}")

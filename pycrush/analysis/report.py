@@ -1,0 +1,63 @@
+"""Markdown report of one or several analysed runs (tables; figures drawn by plotting)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def headline(a: dict, summary: dict | None = None) -> dict:
+    s, at = a["series"], a["attrs"]
+    row = dict(alpha=s["alpha"][-1], relative_breakage=s["relative_breakage"][-1],
+               p_y_MPa=at.get("p_y_bilinear", np.nan) / 1e6, events=int(at.get("events_total", 0)),
+               particles=int(s["particles"][-1]), e_final=s["void_ratio"][-1],
+               stress_final_MPa=s["stress_vertical"][-1] / 1e6)
+    if summary:
+        comp = summary.get("stages", {}).get("compress", {})
+        row["wall_time_s"] = comp.get("wall_time", np.nan)
+    return row
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    def fmt(v):
+        if isinstance(v, (float, np.floating)):
+            return "nan" if not np.isfinite(v) else f"{v:.4g}"
+        return str(v)
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def write_report(runs: dict, run_dirs: dict, out: Path, figures: list[Path]) -> Path:
+    parts = ["# pycrush report", ""]
+    heads = {}
+    for label, a in runs.items():
+        summary_path = Path(run_dirs[label]) / "summary.json"
+        summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
+        heads[label] = headline(a, summary)
+    keys = list(next(iter(heads.values())).keys())
+    parts += ["## Headline numbers (final snapshot)", "",
+              _table(["run"] + keys, [[k] + [h.get(c, "") for c in keys] for k, h in heads.items()]), "",
+              "alpha: fractal dimension fitted over the fragment sizes (below the initial d_min); "
+              "B_r: Hardin's relative breakage; p_y: bilinear yield stress of e-log sigma_v.", ""]
+    for label, a in runs.items():
+        g, e = a["generations"], a["events_per_generation"]
+        parts += [f"## {label}: breakage generations at the end", "",
+                  _table(["generation", "particles", "particles %", "mass %"],
+                         [[int(g["generation"][i]), int(g["number"][i]), g["number_percent"][i],
+                           g["mass_percent"][i]] for i in range(len(g["generation"]))]), "",
+                  f"Breakage events: {int(e['events'].sum())} in total; per generation of the "
+                  f"particle that broke: " + ", ".join(f"{int(gen)}: {int(n)}" for gen, n in
+                                                       zip(e["generation"], e["events"])), ""]
+        s = a["series"]
+        parts += [f"### {label}: evolution", "",
+                  _table(["sigma_v MPa", "e", "alpha", "B_r", "p MPa", "Phi1-Phi3", "Z", "particles"],
+                         [[s["stress_vertical"][k] / 1e6, s["void_ratio"][k], s["alpha"][k],
+                           s["relative_breakage"][k], s["p_mean"][k] / 1e6, s["fabric_deviator"][k],
+                           s["coordination_mean"][k], int(s["particles"][k])]
+                          for k in range(len(s["void_ratio"]))]), ""]
+    parts += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures if p.suffix == ".png"]
+    path = out / "report.md"
+    path.write_text("\n".join(parts) + "\n")
+    return path

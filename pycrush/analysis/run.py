@@ -1,0 +1,182 @@
+"""Analyse a run folder into ``analysis.h5`` (rebuilt from the files alone, atomically).
+
+Layout of analysis.h5 (SI units; every dataset has a 'unit' attribute):
+
+    /snapshots/NNNN/particles/{id, diameter, mass, generation, parent, position, velocity}
+    /snapshots/NNNN/contacts/{id1, id2, normal_force, normal, point}   (id2 < 0: wall)
+    /snapshots/NNNN/{force_pdf_x, force_pdf, coordination, coordination_pdf,
+                     rose_theta, rose_share, rose_mean_force}
+    /series/<column>          one value per snapshot (stress, e, alpha, B_r, p, fabric ...)
+    /gradation/{sizes, number_exceeding, fraction_finer}   (snapshots x sizes)
+    /generations/{generation, number, number_percent, mass_percent}   final snapshot
+    /events_per_generation/{generation, events}
+    attrs of /: p_y (bilinear, max_curvature), d_min_initial, d_max_initial, events_total
+
+Re-running is idempotent: nothing is read from a previous analysis.h5.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..io.atomic import atomic_path
+from ..io.contacts import read_contacts
+from ..io.dumps import read_atom_dump
+from ..io.store import read_table
+from ..progress import Progress
+from .breakage_index import breakage_potential, relative_breakage
+from .compression import yield_stress
+from .distributions import coordination_numbers, coordination_pdf, force_pdf, rose
+from .fabric import fabric_of
+from .fractal import fractal_dimension
+from .generations import event_table, generation_table
+from .gradation import fraction_finer, number_exceeding, size_grid
+from .particle_stress import mean_particle_stress
+
+UNITS = {"id": "", "diameter": "m", "mass": "kg", "generation": "", "parent": "",
+         "position": "m", "velocity": "m/s", "id1": "", "id2": "", "normal_force": "N",
+         "normal": "", "point": "m", "force_pdf_x": "f_n/<f_n>", "force_pdf": "",
+         "coordination": "", "coordination_pdf": "", "rose_theta": "rad", "rose_share": "",
+         "rose_mean_force": "N", "sizes": "m", "number_exceeding": "", "fraction_finer": "",
+         "stress_vertical": "Pa", "void_ratio": "", "displacement": "m", "strain": "",
+         "alpha": "", "alpha_r2": "", "breakage_potential": "", "relative_breakage": "",
+         "p_mean": "Pa", "p_volume_weighted": "Pa", "fabric_1": "", "fabric_2": "",
+         "fabric_3": "", "fabric_deviator": "", "coordination_mean": "", "particles": "",
+         "number": "", "number_percent": "%", "mass_percent": "%", "events": ""}
+
+
+class AnalysisError(ValueError):
+    pass
+
+
+def snapshot_files(run_dir: Path) -> list[tuple[Path, Path]]:
+    snap = run_dir / "snapshots"
+    atoms = sorted(snap.glob("atoms.*.lammpstrj"))
+    pairs = []
+    for a in atoms:
+        index = a.name.split(".")[1]
+        c = snap / f"contacts.{index}.txt"
+        if c.is_file():
+            pairs.append((a, c))
+    return pairs
+
+
+def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
+    """Build ``run_dir/analysis.h5`` from the run's files; returns its path."""
+    run_dir = Path(run_dir)
+    results = run_dir / "results.h5"
+    if not results.is_file():
+        raise AnalysisError(f"{run_dir}: no results.h5 - not a pycrush run folder")
+    comp = read_table(results, "compression")
+    files = snapshot_files(run_dir)
+    if not files:
+        raise AnalysisError(f"{run_dir}: no snapshots to analyse")
+    with h5py.File(results, "r") as h5:
+        events = {k: h5["events"][k][()] for k in h5["events"]} if "events" in h5 else None
+    prog = Progress("analyze", progress)
+    snaps, series = [], {k: [] for k in ("alpha", "alpha_r2", "breakage_potential", "p_mean",
+                                         "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
+                                         "fabric_deviator", "coordination_mean", "particles")}
+    first = read_atom_dump(files[0][0])
+    d0 = 2 * first.radius
+    d_min0, d_max0 = float(d0.min()), float(d0.max())
+    for k, (atoms_path, contacts_path) in enumerate(files):
+        p = read_atom_dump(atoms_path)
+        c = read_contacts(contacts_path)
+        d = 2 * p.radius
+        fit = fractal_dimension(d, d_hi=d_min0)
+        stress = mean_particle_stress(p, c)
+        fab = fabric_of(c)
+        z = coordination_numbers(p.id, c)
+        fx, fpdf, _ = force_pdf(c.normal_force[c.id2 >= 0]) if np.any(c.id2 >= 0) else (np.zeros(0), np.zeros(0), None)
+        zx, zpdf = coordination_pdf(z)
+        th, share, mf = rose(c)
+        series["alpha"].append(fit.alpha)
+        series["alpha_r2"].append(fit.r2)
+        series["breakage_potential"].append(breakage_potential(d, p.mass))
+        series["p_mean"].append(stress["mean"])
+        series["p_volume_weighted"].append(stress["volume_weighted"])
+        for i in range(3):
+            series[f"fabric_{i + 1}"].append(fab["principal"][i])
+        series["fabric_deviator"].append(fab["deviator"])
+        series["coordination_mean"].append(float(z.mean()))
+        series["particles"].append(len(p))
+        snaps.append(dict(
+            particles=dict(id=p.id, diameter=d, mass=p.mass, generation=p.generation,
+                           parent=p.parent, position=p.position, velocity=p.velocity),
+            contacts=dict(id1=c.id1, id2=c.id2, normal_force=c.normal_force, normal=c.normal,
+                          point=c.point),
+            extra=dict(force_pdf_x=fx, force_pdf=fpdf, coordination=zx, coordination_pdf=zpdf,
+                       rose_theta=th, rose_share=share, rose_mean_force=mf)))
+        prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
+    n = len(snaps)
+    bp = np.array(series["breakage_potential"])
+    series = {k: np.array(v) for k, v in series.items()}
+    series["relative_breakage"] = np.array([relative_breakage(bp[0], b) for b in bp])
+    for key in ("stress_vertical", "void_ratio", "displacement", "strain"):
+        series[key] = np.asarray(comp[key][:n])
+    d_smallest = min(float(np.min(s["particles"]["diameter"])) for s in snaps)
+    sizes = size_grid(0.9 * d_smallest, 1.1 * d_max0)
+    grad_n = np.array([number_exceeding(s["particles"]["diameter"], sizes) for s in snaps])
+    grad_m = np.array([fraction_finer(s["particles"]["diameter"], s["particles"]["mass"], sizes)
+                       for s in snaps])
+    last = snaps[-1]["particles"]
+    gens = generation_table(last["generation"], last["mass"])
+    ev = event_table(events["generation"] if events is not None else [])
+    consolidated = series["stress_vertical"] > 0
+    py = {m: yield_stress(series["stress_vertical"][consolidated], series["void_ratio"][consolidated], m)
+          for m in ("bilinear", "max_curvature")}
+    out = run_dir / "analysis.h5"
+    with atomic_path(out) as tmp:
+        with h5py.File(tmp, "w") as h5:
+            def put(group, name, values):
+                ds = group.create_dataset(name, data=np.asarray(values))
+                ds.attrs["unit"] = UNITS.get(name, "")
+            for k, s in enumerate(snaps):
+                g = h5.create_group(f"snapshots/{k:04d}")
+                for sub in ("particles", "contacts"):
+                    gs = g.create_group(sub)
+                    for name, v in s[sub].items():
+                        put(gs, name, v)
+                for name, v in s["extra"].items():
+                    put(g, name, v)
+                for key in ("stress_vertical", "void_ratio", "displacement"):
+                    g.attrs[key] = float(series[key][k])
+            gs = h5.create_group("series")
+            for name, v in series.items():
+                put(gs, name, v)
+            gg = h5.create_group("gradation")
+            put(gg, "sizes", sizes)
+            put(gg, "number_exceeding", grad_n)
+            put(gg, "fraction_finer", grad_m)
+            gt = h5.create_group("generations")
+            for name, v in gens.items():
+                put(gt, name, v)
+            ge = h5.create_group("events_per_generation")
+            put(ge, "generation", ev["generation"])
+            put(ge, "events", ev["events"])
+            h5.attrs["p_y_bilinear"] = py["bilinear"]
+            h5.attrs["p_y_max_curvature"] = py["max_curvature"]
+            h5.attrs["d_min_initial"] = d_min0
+            h5.attrs["d_max_initial"] = d_max0
+            h5.attrs["events_total"] = ev["total"]
+            h5.attrs["run_dir"] = str(run_dir)
+    prog.done(f"{n} snapshots -> {out}")
+    return out
+
+
+def load_analysis(path: str | Path) -> dict:
+    """The series, gradation, tables and final-snapshot distributions of an analysis.h5."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "analysis.h5"
+    with h5py.File(path, "r") as h5:
+        out = {g: {k: h5[g][k][()] for k in h5[g]} for g in
+               ("series", "gradation", "generations", "events_per_generation")}
+        out["attrs"] = dict(h5.attrs)
+        keys = sorted(h5["snapshots"].keys())
+        out["snapshots"] = [{k: h5["snapshots"][s][k][()] for k in h5["snapshots"][s]
+                             if isinstance(h5["snapshots"][s][k], h5py.Dataset)} for s in keys]
+    return out

@@ -1,0 +1,64 @@
+"""pycrush analyze/report on a real (tiny) run: dumps round-trip, idempotent, figures."""
+import h5py
+import numpy as np
+import pytest
+
+from pycrush.analysis.run import analyze_run, load_analysis
+from pycrush.cli import main
+from pycrush.io.dumps import read_atom_dump
+
+pytestmark = pytest.mark.lammps
+
+
+def test_dump_round_trips_ids_radii_generations(breakage_run):
+    run_dir, test = breakage_run["run_dir"], breakage_run["test"]
+    last = sorted((run_dir / "snapshots").glob("atoms.*"))[-1]
+    p = read_atom_dump(last)
+    raw = np.loadtxt(last, skiprows=9)
+    cols = open(last).read().splitlines()[8].split()[2:]
+    order = np.argsort(raw[:, 0])
+    raw = raw[order]
+    assert np.array_equal(p.id, raw[:, cols.index("id")].astype(int))
+    assert np.allclose(p.radius, raw[:, cols.index("radius")], rtol=1e-12)
+    assert np.array_equal(p.generation, raw[:, cols.index("i_generation")].astype(int))
+    assert np.allclose(p.position[:, 2], raw[:, cols.index("z")], rtol=0, atol=1e-9)
+    assert p.generation.max() >= 1
+
+
+def test_analyze_is_idempotent_and_complete(breakage_run, tmp_path):
+    run_dir = breakage_run["run_dir"]
+    out = analyze_run(run_dir, progress=False)
+    first = load_analysis(out)
+    with h5py.File(out, "r") as h5:
+        assert h5["series/stress_vertical"].attrs["unit"] == "Pa"
+        n_snap = len(h5["snapshots"])
+    out2 = analyze_run(run_dir, progress=False)
+    again = load_analysis(out2)
+    for k, v in first["series"].items():
+        assert np.array_equal(v, again["series"][k], equal_nan=True), k
+    s = first["series"]
+    assert n_snap == len(breakage_run["comp"]["index"])
+    assert s["relative_breakage"][0] == 0 and s["relative_breakage"][-1] > 0
+    assert np.all(np.diff(s["relative_breakage"]) >= 0)
+    g = first["generations"]
+    assert g["number"].sum() == breakage_run["comp"]["particles"][-1]
+    assert g["mass_percent"].sum() == pytest.approx(100.0)
+    assert first["attrs"]["events_total"] == len(breakage_run["events"]["step"])
+
+
+def test_report_writes_figures_and_markdown(breakage_run, tiny_run, tmp_path):
+    out = tmp_path / "report"
+    assert main(["report", str(breakage_run["run_dir"]), str(tiny_run["run_dir"]), "--out",
+                 str(out), "-q"]) == 0
+    md = (out / "report.md").read_text()
+    assert "Headline numbers" in md and "breakage generations" in md
+    for name in ("gradation_number", "gradation_mass", "compression_curve", "rose_normals",
+                 "force_pdf", "coordination_pdf", "fabric", "particle_stress",
+                 "fractal_dimension", "relative_breakage", "rose_force"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+        assert (out / f"{name}.pdf").is_file()
+
+
+def test_analyze_refuses_a_folder_that_is_not_a_run(tmp_path, capsys):
+    assert main(["analyze", str(tmp_path)]) == 2
+    assert "not a pycrush run folder" in capsys.readouterr().err

@@ -1,0 +1,164 @@
+"""Analysis functions on hand-built inputs with exact or statistical answers."""
+import numpy as np
+import pytest
+
+from pycrush.analysis.breakage_index import breakage_potential, relative_breakage
+from pycrush.analysis.compression import yield_stress
+from pycrush.analysis.distributions import coordination_numbers, coordination_pdf, force_pdf, rose
+from pycrush.analysis.fabric import fabric_of, fabric_tensor
+from pycrush.analysis.fractal import einav_gradation, fractal_dimension
+from pycrush.analysis.generations import event_table, generation_table
+from pycrush.analysis.gradation import fraction_finer, number_exceeding
+from pycrush.analysis.particle_stress import mean_particle_stress, particle_stress_tensors
+from pycrush.state import WALL_BOTTOM, WALL_TOP, ContactTable, ParticleState
+
+
+def _power_law_sample(alpha, n, d_min, d_max, rng=None):
+    # N(D > d) ~ d^-alpha: inverse transform of the truncated Pareto distribution, at the
+    # n mid-quantiles (rng None, a sample without sampling noise) or at random quantiles
+    u = (np.arange(n) + 0.5) / n if rng is None else rng.random(n)
+    a, b = d_min ** -alpha, d_max ** -alpha
+    return (a - u * (a - b)) ** (-1 / alpha)
+
+
+def test_gradations_by_number_and_mass():
+    d = np.array([1.0, 2.0, 2.0, 4.0])
+    m = np.array([1.0, 8.0, 8.0, 64.0])
+    assert list(number_exceeding(d, [0.5, 1.0, 2.0, 3.0, 4.0])) == [4, 3, 1, 1, 0]
+    assert fraction_finer(d, m, [0.5, 1.0, 2.0, 4.0]) == pytest.approx([0, 1 / 81, 17 / 81, 1])
+
+
+@pytest.mark.parametrize("alpha", [2.0, 2.5, 2.8])
+def test_power_law_sample_gives_back_its_exponent(alpha):
+    d = _power_law_sample(alpha, 200000, 1e-4, 1e-1)
+    fit = fractal_dimension(d, d_lo=2e-4, d_hi=2e-3)
+    assert abs(fit.alpha - alpha) < 0.02 and fit.r2 > 0.99
+    # a random sample of the same law, over the sizes with enough particles
+    d = _power_law_sample(alpha, 200000, 1e-4, 1e-1, np.random.default_rng(3))
+    assert abs(fractal_dimension(d, d_lo=1.2e-4, d_hi=6e-4).alpha - alpha) < 0.02
+
+
+def test_einav_curve_equals_mass_gradation_of_a_fractal_sample():
+    alpha, dm, dM = 2.5, 1e-4, 1e-2
+    d = _power_law_sample(alpha, 400000, dm, dM)
+    sizes = np.geomspace(2e-4, 5e-3, 12)
+    measured = fraction_finer(d, d ** 3, sizes)
+    assert np.allclose(measured, einav_gradation(sizes, alpha, dm, dM), atol=0.005)
+    # a different exponent does not match
+    assert not np.allclose(measured, einav_gradation(sizes, 2.3, dm, dM), atol=0.005)
+
+
+def test_hardin_relative_breakage_by_hand():
+    d = np.array([7.4e-4, 7.4e-3])          # one decade and two decades above 0.074 mm
+    m = np.array([1.0, 1.0])
+    assert breakage_potential(d, m) == pytest.approx(0.5 * 1 + 0.5 * 2)
+    assert relative_breakage(1.5, 1.5) == 0.0
+    # after breakage: half the coarse mass is now 0.074 mm dust (potential 0)
+    d2 = np.array([7.4e-4, 7.4e-3, 7.4e-5])
+    m2 = np.array([1.0, 0.5, 0.5])
+    bp2 = breakage_potential(d2, m2)
+    assert bp2 == pytest.approx(0.5 * 1 + 0.25 * 2)
+    assert relative_breakage(1.5, bp2) == pytest.approx(0.5 / 1.5)
+    # and an identical gradation gives exactly 0
+    assert relative_breakage(breakage_potential(d, m), breakage_potential(d[::-1], m)) == 0.0
+
+
+def test_yield_stress_of_a_bilinear_curve():
+    s = np.geomspace(1e5, 1e8, 31)
+    x = np.log10(s)
+    py = 10 ** 6.5
+    e = np.where(x < 6.5, 0.8 - 0.02 * (x - 5), 0.8 - 0.02 * 1.5 - 0.3 * (x - 6.5))
+    assert yield_stress(s, e, "bilinear") == pytest.approx(py, rel=0.05)
+    assert yield_stress(s, e, "max_curvature") == pytest.approx(py, rel=0.15)
+    with pytest.raises(ValueError):
+        yield_stress(s, e, "tangent")
+
+
+def test_fabric_isotropic_and_vertical():
+    rng = np.random.default_rng(5)
+    n = rng.normal(size=(50000, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    phi = fabric_tensor(n)
+    # each entry's sampling std is about 0.3/sqrt(N); 5 sigma bound
+    assert np.allclose(phi, np.eye(3) / 3, atol=5 * 0.3 / np.sqrt(len(n)))
+    vertical = fabric_tensor(np.tile([0.0, 0.0, 1.0], (10, 1)))
+    assert vertical[2, 2] == 1.0 and np.trace(vertical) == 1.0
+    c = ContactTable(np.array([1, 2]), np.array([2, WALL_BOTTOM]), np.ones(2),
+                     np.array([[0, 0, 1.0], [1.0, 0, 0]]), np.zeros((2, 3)))
+    f = fabric_of(c)
+    assert f["contacts"] == 1 and f["principal"] == pytest.approx([1, 0, 0]) and f["deviator"] == 1
+
+
+def test_particle_stress_of_a_sphere_between_two_forces():
+    r, F = 1e-3, 10.0
+    p = ParticleState(id=np.array([1]), position=np.zeros((1, 3)), velocity=np.zeros((1, 3)),
+                      omega=np.zeros((1, 3)), radius=np.array([r]), mass=np.ones(1),
+                      generation=np.zeros(1, int), parent=np.zeros(1, int), strength=np.zeros(1),
+                      growing=np.zeros(1, int))
+    # plates at the poles push inwards: normals point from the wall to the particle
+    c = ContactTable(np.array([1, 1]), np.array([WALL_BOTTOM, WALL_TOP]), np.array([F, F]),
+                     np.array([[0, 0, 1.0], [0, 0, -1.0]]), np.array([[0, 0, -r], [0, 0, r]]))
+    sig = particle_stress_tensors(p, c)[0]
+    v = 4 / 3 * np.pi * r ** 3
+    expected = np.zeros((3, 3))
+    expected[2, 2] = 2 * F * r / v            # = 3 F / (2 pi r^2), compression positive
+    assert np.allclose(sig, expected, rtol=1e-12, atol=1e-9)
+    assert mean_particle_stress(p, c)["mean"] == pytest.approx(2 * F * r / v / 3)
+
+
+def test_pair_contact_loads_both_particles_equally():
+    r = 1e-3
+    p = ParticleState(id=np.array([1, 2]), position=np.array([[0, 0, 0], [0, 0, 2 * r]], float),
+                      velocity=np.zeros((2, 3)), omega=np.zeros((2, 3)), radius=np.array([r, r]),
+                      mass=np.ones(2), generation=np.zeros(2, int), parent=np.zeros(2, int),
+                      strength=np.zeros(2), growing=np.zeros(2, int))
+    # contact between them; normal from 2 to 1 (downwards)
+    c = ContactTable(np.array([1]), np.array([2]), np.array([5.0]), np.array([[0, 0, -1.0]]),
+                     np.array([[0, 0, r]]))
+    sig = particle_stress_tensors(p, c)
+    assert np.allclose(sig[0], sig[1]) and sig[0][2, 2] > 0
+
+
+def test_force_pdf_integrates_to_one_with_bin_width():
+    rng = np.random.default_rng(6)
+    f = rng.exponential(size=10000)
+    x, pdf, edges = force_pdf(f)
+    assert np.allclose(np.diff(edges), 0.05)
+    assert np.sum(pdf * 0.05) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_coordination_numbers_of_a_hand_built_list():
+    ids = np.array([1, 2, 3, 4])
+    c = ContactTable(np.array([1, 1, 2, 3]), np.array([2, 3, 3, WALL_BOTTOM]), np.ones(4),
+                     np.tile([0, 0, 1.0], (4, 1)), np.zeros((4, 3)))
+    assert list(coordination_numbers(ids, c)) == [2, 2, 2, 0]
+    assert list(coordination_numbers(ids, c, include_walls=True)) == [2, 2, 3, 0]
+    z, pdf = coordination_pdf([2, 2, 2, 0])
+    assert list(z) == [0, 1, 2] and pdf == pytest.approx([0.25, 0, 0.75])
+
+
+def test_rose_of_vertical_contacts_points_up_and_down():
+    c = ContactTable(np.array([1, 2]), np.array([2, 3]), np.array([1.0, 3.0]),
+                     np.array([[0, 0, 1.0], [0, 0, -1.0]]), np.zeros((2, 3)))
+    theta, share, mean_f = rose(c, bins=8)
+    assert share.sum() == pytest.approx(1.0)
+    # bins of 45 degrees starting at 0: vertical normals fall in the bins [90, 135) and [270, 315)
+    assert np.flatnonzero(share) .tolist() == [2, 6] and np.allclose(mean_f[[2, 6]], 2.0)
+
+
+def test_rose_of_isotropic_normals_is_round():
+    rng = np.random.default_rng(8)
+    n = rng.normal(size=(40000, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    c = ContactTable(np.arange(len(n)), np.arange(len(n)) + 1, np.ones(len(n)), n,
+                     np.zeros((len(n), 3)))
+    _, share, _ = rose(c, bins=12)
+    assert np.allclose(share, 1 / 12, rtol=0.05)
+
+
+def test_generation_and_event_tables():
+    t = generation_table([0, 0, 1, 1, 1, 2], [4.0, 4.0, 1.0, 1.0, 1.0, 1.0])
+    assert list(t["number"]) == [2, 3, 1]
+    assert t["mass_percent"] == pytest.approx([66.666666, 25.0, 8.333333], rel=1e-5)
+    e = event_table([0, 0, 1])
+    assert list(e["events"]) == [2, 1] and e["total"] == 3
