@@ -7,6 +7,7 @@ run folder already exists) - nothing is written.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -35,24 +36,47 @@ def cmd_run(args) -> int:
     from .fragments import PatternError
     from .templates import TemplateError
 
+    from .config import to_toml
+    from .protocol.oedometer import CheckpointError, read_checkpoint
+
     comm = mpi_world()
     is_root = comm is None or comm.Get_rank() == 0
+    start_from = None
     try:
         cfg = load_config(args.config)
         run_dir = Path(args.output) if args.output else cfg.run_dir()
         test = _make_test(cfg, run_dir, comm, progress=not args.quiet)
         test.render_all()   # template errors before anything is written
-        _prepare_run_dir(run_dir, args.overwrite, is_root)
+        if args.resume:
+            state = read_checkpoint(run_dir)
+            saved = (run_dir / "config.toml").read_text() if (run_dir / "config.toml").is_file() else ""
+            if saved != to_toml(cfg):
+                raise BadInput(f"{args.config} differs from the configuration of {run_dir} "
+                               f"(config.toml there); resume with that file")
+            if state["stage"] == "compress" and (run_dir / "summary.json").is_file() and \
+                    "compress" in json.loads((run_dir / "summary.json").read_text())["stages"]:
+                if is_root:
+                    print(f"pycrush: {run_dir} is already complete")
+                return EXIT_OK
+            start_from = run_dir
+        else:
+            if args.from_specimen:
+                state = read_checkpoint(args.from_specimen)
+                if state["stage"] != "consolidate":
+                    raise BadInput(f"--from-specimen {args.from_specimen}: its checkpoint is at stage "
+                                   f"{state['stage']!r}, not a consolidated specimen")
+                start_from = Path(args.from_specimen)
+            _prepare_run_dir(run_dir, args.overwrite, is_root)
         if comm is not None:
             comm.Barrier()
-    except (ConfigError, TemplateError, PatternError, BadInput) as exc:
+    except (ConfigError, TemplateError, PatternError, BadInput, CheckpointError) as exc:
         if is_root:
             print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     from .engine import EngineError
     from .protocol.oedometer import RunFailed
     try:
-        summary = test.run(stop_after=args.stop_after)
+        summary = test.run(stop_after=args.stop_after, start_from=start_from)
     except (EngineError, RunFailed) as exc:
         if is_root:
             print(f"pycrush: run failed: {exc}\npycrush: files written so far are kept in {run_dir}",
@@ -128,6 +152,23 @@ def cmd_report(args) -> int:
     return EXIT_OK
 
 
+def cmd_study(args) -> int:
+    from .config import ConfigError
+    from .study import run_study
+    try:
+        res = run_study(args.study, jobs=args.jobs, mpi=args.mpi, resume=args.resume,
+                        output=args.output, overwrite=args.overwrite, quiet=args.quiet)
+    except (ConfigError, FileExistsError) as exc:
+        print(f"pycrush: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RuntimeError as exc:
+        print(f"pycrush: study failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"pycrush: study finished in {res['wall_time']:.0f} s: {len(res['finished'])} runs done"
+          + (f", failed: {sorted(res['failed'])}" if res["failed"] else "") + f"; report {res['report']}")
+    return EXIT_FAILED if res["failed"] else EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pycrush", description=__doc__.split("\n")[0] + "\n\n" +
                                 "Exit codes: 0 success, 1 simulation failed, 2 bad input.",
@@ -143,6 +184,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop-after", choices=("prepare", "consolidate", "compress"),
                    help="stop after this stage")
     r.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the run in the run folder from its last checkpoint (a snapshot)")
+    r.add_argument("--from-specimen", metavar="DIR",
+                   help="skip preparation: compress the consolidated specimen saved in DIR "
+                        "(a run folder stopped after consolidation)")
     r.set_defaults(func=cmd_run)
     f = sub.add_parser("fragments", help="table (and figure) of the fragment configurations",
                        description="Print the Apollonian configurations of 4, 9, 21 and 45 fragments "
@@ -153,6 +199,18 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--pattern", action="append", metavar="FILE",
                    help="also show a user pattern (JSON or CSV of x,y,z,r); repeatable")
     f.set_defaults(func=cmd_fragments)
+    st = sub.add_parser("study", help="one specimen compressed once per fragment configuration, compared",
+                        description="Prepare and consolidate one specimen, compress a copy of it per "
+                                    "configuration of [study].configurations, analyse each and write a "
+                                    "comparison report (see pycrush/study.py for the folder layout).")
+    st.add_argument("study", help="study file: a run configuration plus a [study] table")
+    st.add_argument("--jobs", type=int, default=1, help="variants run at once (separate processes)")
+    st.add_argument("--mpi", type=int, default=1, metavar="N", help="run each variant on N MPI ranks")
+    st.add_argument("--resume", action="store_true", help="continue unfinished variants from checkpoints")
+    st.add_argument("--output", "-o", help="study folder (default: [run].output or runs/<name>)")
+    st.add_argument("--overwrite", action="store_true", help="start an existing study folder again")
+    st.add_argument("--quiet", "-q", action="store_true")
+    st.set_defaults(func=cmd_study)
     a = sub.add_parser("analyze", help="build analysis.h5 of run folders from their files",
                        description="Read each run's snapshot dumps (MDAnalysis) and contact files into "
                                    "RUN_DIR/analysis.h5: gradations, fractal dimension, B_r, particle "

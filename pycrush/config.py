@@ -109,7 +109,9 @@ class CompressionSection:
     plate_speed_m_s: float = _spec(0.01, lo=0.0, lo_open=True, doc="speed of EACH plate; they close at twice this")
     displacement_mm: float = _spec(3.75, lo=0.0, lo_open=True, doc="total change of specimen height")
     snapshot_interval_mm: float = _spec(0.375, lo=0.0, lo_open=True)
-    chunk_steps: int = _spec(500, lo=1, doc="steps between breakage checks / progress updates")
+    chunk_steps: int = _spec(500, lo=1, doc="steps between progress updates (and chunks without breakage)")
+    reload_at_checkpoint: bool = _spec(True, doc="after each checkpoint continue from the reloaded "
+                                                 "restart, so a resumed run follows the same path")
 
     @property
     def plate_speed(self) -> float:
@@ -138,7 +140,7 @@ class BreakageSection:
     configuration: int = _spec(4, choices=(4, 9, 21, 45), doc="Apollonian fragments per breakage")
     pattern_file: str = _spec("", doc="user fragment pattern (JSON/CSV of x,y,z,r); overrides configuration")
     check_interval: int = _spec(100, lo=1, doc="steps between breakage checks")
-    ramp_steps: int = _spec(2000, lo=1, doc="steps over which fragment radii grow to s x inscribed")
+    ramp_steps: int = _spec(4000, lo=1, doc="steps over which fragment radii grow to s x inscribed")
     ramp_update_every: int = _spec(10, lo=1, doc="steps between radius updates of growing fragments")
     strength_mpa: float = _spec(3000.0, lo=0.0, lo_open=True, doc="sigma_lim0: strength at d0")
     reference_diameter_mm: float = _spec(3.0, lo=0.0, lo_open=True, doc="d0")

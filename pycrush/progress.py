@@ -20,8 +20,10 @@ class Progress:
     every ``every_s`` seconds so logs stay readable.
     """
 
-    def __init__(self, stage: str, enabled: bool = True, stream=None, every_s: float = 10.0):
+    def __init__(self, stage: str, enabled: bool = True, stream=None, every_s: float = 10.0,
+                 label: str = ""):
         self.stage = stage
+        self.label = f"{label}: " if label else ""
         self.enabled = enabled
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
@@ -43,7 +45,7 @@ class Progress:
         filled = int(round(width * min(max(fraction, 0.0), 1.0)))
         bar = "#" * filled + "-" * (width - filled)
         extra = " | ".join(f"{k} {v}" for k, v in fields.items())
-        line = f"[{self.stage:<11}] [{bar}] {100 * fraction:5.1f}% | {extra} | ETA {_fmt_seconds(eta)}"
+        line = f"{self.label}[{self.stage:<11}] [{bar}] {100 * fraction:5.1f}% | {extra} | ETA {_fmt_seconds(eta)}"
         if self.tty:
             self.stream.write("\r" + line.ljust(len(self._line)))
         else:
@@ -56,5 +58,5 @@ class Progress:
             return
         if self.tty:
             self.stream.write("\r" + " " * len(self._line) + "\r")
-        self.stream.write(f"[{self.stage:<11}] {message} ({_fmt_seconds(time.monotonic() - self.t0)})\n")
+        self.stream.write(f"{self.label}[{self.stage:<11}] {message} ({_fmt_seconds(time.monotonic() - self.t0)})\n")
         self.stream.flush()

@@ -16,6 +16,7 @@ def headline(a: dict, summary: dict | None = None) -> dict:
     if summary:
         comp = summary.get("stages", {}).get("compress", {})
         row["wall_time_s"] = comp.get("wall_time", np.nan)
+        row["atom_steps_per_s"] = comp.get("atom_steps_per_s", np.nan)
     return row
 
 

@@ -225,6 +225,29 @@ class BreakageController:
                 first_fragment_id=int(plan.ids[k * m])))
         return len(ids)
 
+    # ------------------------------------------------------------- checkpoints
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly as an uninterrupted run (JSON-ready)."""
+        return dict(rng=self.rng.bit_generator.state, next_id=self.next_id, mass_min=self.mass_min,
+                    mass_total0=self.mass_total0, radius_min0=self.radius_min0,
+                    steps_since_check=self.steps_since_check, events=self.events,
+                    checks=self.checks, warnings=self.warnings,
+                    growing=[dict(ids=b["ids"].tolist(), r0=b["r0"].tolist(), r1=b["r1"].tolist(),
+                                  start=b["start"], check=self.checks.index(b["check"]))
+                             for b in self.growing])
+
+    def set_state(self, st: dict) -> None:
+        self.rng.bit_generator.state = st["rng"]
+        self.next_id, self.mass_min = st["next_id"], st["mass_min"]
+        self.mass_total0, self.radius_min0 = st["mass_total0"], st["radius_min0"]
+        self.steps_since_check = st["steps_since_check"]
+        self.events = [dict(e) for e in st["events"]]
+        self.checks = [dict(c) for c in st["checks"]]
+        self.warnings = list(st["warnings"])
+        self.growing = [dict(ids=np.array(b["ids"], np.int64), r0=np.array(b["r0"]),
+                             r1=np.array(b["r1"]), start=b["start"], check=self.checks[b["check"]])
+                        for b in st["growing"]]
+
     # ------------------------------------------------------------- output
     def tables(self) -> dict[str, dict[str, np.ndarray]]:
         out = {}

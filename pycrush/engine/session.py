@@ -87,7 +87,8 @@ class LammpsSession:
         self._input = None
         if run_dir is not None:
             run_dir = Path(run_dir)
-            args += ["-log", str(run_dir / "log.lammps")] + (["append"] if append_log else [])
+            # -log has no append form: a resumed run opens its log with the 'log' command
+            args += ["-log", "none" if append_log else str(run_dir / "log.lammps")]
             if self.rank == 0:
                 self._input = open(run_dir / "lammps_input.lmp", "a" if append_log else "w")
         else:
@@ -96,7 +97,10 @@ class LammpsSession:
         if comm is not None:
             kw["comm"] = comm
         self.lmp = lm.lammps(**kw)
+        if run_dir is not None and append_log:
+            self.lmp.command(f"log {run_dir / 'log.lammps'} append")
         self._dirty = True  # atoms/radii changed since the last run: the next run needs 'pre yes'
+        self.step_offset = 0
         self.run_seconds = 0.0   # wall time spent inside LAMMPS 'run' (for overhead benchmarks)
         self.run_calls = 0
         self._computes_defined = False
@@ -176,7 +180,18 @@ class LammpsSession:
     # ---------------------------------------------------------------- scalars
     @property
     def step(self) -> int:
-        return int(self.lmp.get_thermo("step"))
+        """Time steps since the run began (LAMMPS' counter plus the offset of a reload)."""
+        return int(self.lmp.get_thermo("step")) + self.step_offset
+
+    def restart_clock(self, step: int, time: float) -> None:
+        """After read_restart: LAMMPS' counter to 0 (time kept), pycrush's step to ``step``.
+
+        A moving region derives its velocity from its previous displacement, which LAMMPS
+        leaves unset in a re-created region except at step 0; without this the first step
+        after a reload saw an arbitrary wall velocity (lost atoms, non-reproducible runs).
+        """
+        self.command(f"reset_timestep 0 time {time!r}")
+        self.step_offset = int(step)
 
     @property
     def time(self) -> float:
@@ -473,4 +488,17 @@ class LammpsSession:
                      f"modify sort id format float %.10g")
 
     def write_restart(self, path: str | Path) -> None:
+        # A full setup first: on 2 ranks a restart written straight after a chunk carried
+        # inconsistent contact history, and the run blew up about 30k steps later (KE x 1e6),
+        # whether it continued in memory or from the file. write_restart also migrates atoms
+        # (exchange, borders), so the neighbour lists are stale afterwards: set up again.
+        self.command("run 0 pre yes post no")
         self.command(f"write_restart {path}")
+        self._dirty = True
+
+    def clear(self) -> None:
+        """Delete all atoms and settings (LAMMPS 'clear'), e.g. before read_restart."""
+        self.command("clear")
+        self._computes_defined = False
+        self._needs_setup = True
+        self._dirty = True

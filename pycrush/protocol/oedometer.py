@@ -32,6 +32,30 @@ from ..state import WALL_SIDE, ContactTable, ParticleState
 from ..templates import render
 from .packing import place_in_cylinder, sample_diameters
 
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    raise TypeError(f"cannot store {type(obj)} in a checkpoint")
+
+
+class CheckpointError(ValueError):
+    """No usable checkpoint where one was asked for."""
+
+
+def read_checkpoint(folder: str | Path) -> dict:
+    path = Path(folder) / "checkpoint.json"
+    if not path.is_file():
+        raise CheckpointError(f"{folder}: no checkpoint.json (nothing to resume or compress from)")
+    state = json.loads(path.read_text())
+    if not (Path(folder) / state["restart"]).is_file():
+        raise CheckpointError(f"{folder}: checkpoint restart file {state['restart']} is missing")
+    return state
+
 STAGES = ("prepare", "consolidate", "compress")
 
 SNAPSHOT_UNITS = {
@@ -103,6 +127,8 @@ class OedometerTest:
         self.z_bottom0 = 0.0
         self.z_top0 = s.height
         self.mass_initial = None
+        self.atom_steps = 0
+        self._elapsed_before = 0.0
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -137,7 +163,7 @@ class OedometerTest:
         contact = dict(youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
                        restitution=m.restitution)
         return {
-            "system": (["system", "walls", "integrate"],
+            "system": (["system", "state", "walls", "integrate"],
                        dict(box_xy=s.radius + margin, box_zlo=-margin,
                             box_zhi=1.6 * s.height + margin,
                             neighbor_skin=n.neighbor_skin_fraction * s.d_min,
@@ -147,6 +173,10 @@ class OedometerTest:
                         dict(contact, friction=s.friction_during_growth, density=m.density_kg_m3)),
             "consolidate": (["contact", "consolidate"], dict(contact, friction=m.friction)),
             "compress": (["compress"], dict(thermo_every=n.thermo_every)),
+            "reload": (["restart", "state", "contact", "walls", "integrate", "compress"],
+                       dict(contact, friction=m.friction, restart_file="checkpoint.restart",
+                            neighbor_skin=n.neighbor_skin_fraction * s.d_min,
+                            timestep=dt, thermo_every=n.thermo_every, **self.template_values())),
         }
 
     def timestep_for(self, radius_min: float) -> float:
@@ -184,32 +214,114 @@ class OedometerTest:
                             f"reduce [numerics].timestep_safety or the plate speed")
 
     # ------------------------------------------------------------------ run
-    def run(self, stop_after: str | None = None) -> dict:
-        """Run the stages up to ``stop_after`` (default: all). Returns the summary dict."""
+    def run(self, stop_after: str | None = None, start_from: str | Path | None = None) -> dict:
+        """Run the stages up to ``stop_after`` (default: all). Returns the summary dict.
+
+        ``start_from``: a folder with a checkpoint (``checkpoint.json``): a run folder to
+        resume, or a specimen folder whose consolidated state this run compresses.
+        """
         if stop_after is not None and stop_after not in STAGES:
             raise ValueError(f"stop_after must be one of {STAGES}")
         self.render_all()  # template errors surface before any file is written
+        state = read_checkpoint(start_from) if start_from is not None else None
+        resuming = state is not None and Path(start_from).resolve() == self.run_dir.resolve()
         if self.is_root:
-            write_text(self.run_dir / "config.toml", to_toml(self.cfg))
+            if not resuming:
+                write_text(self.run_dir / "config.toml", to_toml(self.cfg))
             (self.run_dir / "snapshots").mkdir(exist_ok=True)
-        with self._factory(self.run_dir, self.comm) as session:
+        with self._factory(self.run_dir, self.comm, append_log=resuming) as session:
             self.session = session
             session.check_styles()
             self.lammps_version = session.version
-            names, values = self._stage_templates()["system"]
-            session.commands(self._render(names, values))
-            self.dt = values["timestep"]
-            session.define_measurements()
             try:
-                for stage in STAGES:
-                    getattr(self, stage)()
+                if state is None:
+                    names, values = self._stage_templates()["system"]
+                    session.commands(self._render(names, values))
+                    self.dt = values["timestep"]
+                    session.define_measurements()
+                    stages = STAGES
+                else:
+                    self.restore(state, Path(start_from))
+                    stages = ("compress",)
+                for stage in stages:
+                    if stage == "compress" and state is not None and state["stage"] == "compress":
+                        self.compress(resume=state)
+                    else:
+                        getattr(self, stage)()
                     self.write_results()
+                    if stage == "consolidate":
+                        self.checkpoint("consolidate")
                     if stage == stop_after:
                         break
             finally:
                 self.write_results()
                 self.session = None
         return self.summary()
+
+    # ------------------------------------------------------------------ checkpoints
+    PLATE_VARIABLES = ("pc_zbot0", "pc_vbot", "pc_tbot", "pc_ztop0", "pc_vtop", "pc_ttop")
+
+    def checkpoint(self, stage: str, next_target: int = 0) -> None:
+        """Write a restart file and the pycrush state, then continue from that very state.
+
+        Continuing from the reloaded restart (not from the in-memory state) makes an
+        uninterrupted run follow exactly the path of a run resumed from this checkpoint.
+        """
+        session = self.session
+        tag = f"{stage}.{len(self.snapshots):04d}"
+        restart = f"checkpoint.{tag}.restart"
+        session.write_restart(self.run_dir / restart)
+        state = dict(stage=stage, next_target=next_target, restart=restart, dt=self.dt,
+                     time=session.time, step=session.step,
+                     snapshots=self.snapshots, stage_reports=self.stage_reports,
+                     events_total=self.events_total, z_bottom0=self.z_bottom0, z_top0=self.z_top0,
+                     mass_initial=self.mass_initial, atom_steps=self.atom_steps,
+                     compress_elapsed=self._compress_elapsed(),
+                     plates={v: session.variable(v) for v in self.PLATE_VARIABLES},
+                     breakage=self.breakage.get_state() if (self.breakage is not None and
+                                                            stage == "compress") else None)
+        if self.is_root:
+            write_text(self.run_dir / "checkpoint.json", json.dumps(state, default=_json_default))
+            for old in self.run_dir.glob("checkpoint.*.restart"):
+                if old.name != restart:
+                    old.unlink()
+        if self.comm is not None:
+            self.comm.Barrier()
+        if self.cfg.compression.reload_at_checkpoint:
+            self.reload(self.run_dir / restart, state)
+
+    def reload(self, restart: Path, state: dict) -> None:
+        session = self.session
+        session.clear()
+        names, values = self._stage_templates()["reload"]
+        plates = state["plates"]
+        z_now = {k: plates[f"pc_z{k}0"] + plates[f"pc_v{k}"] * (state["time"] - plates[f"pc_t{k}"])
+                 for k in ("bot", "top")}
+        values = dict(values, restart_file=str(restart), timestep=state["dt"],
+                      zbot0=z_now["bot"], ztop0=z_now["top"])
+        session.commands(self._render(names, values))
+        session.restart_clock(state["step"], state["time"])
+        for name, value in state["plates"].items():
+            session.set_variable(name, value)
+        session.define_measurements()
+        self.dt = state["dt"]
+
+    def restore(self, state: dict, folder: Path) -> None:
+        """Take over a checkpoint's state (resume, or compress a consolidated specimen)."""
+        self.stage_reports = dict(state["stage_reports"])
+        self.z_bottom0, self.z_top0 = state["z_bottom0"], state["z_top0"]
+        self.mass_initial = state["mass_initial"]
+        if state["stage"] == "compress":
+            self.snapshots = [dict(r) for r in state["snapshots"]]
+            self.events_total = state["events_total"]
+            self.atom_steps = state["atom_steps"]
+            self._elapsed_before = state["compress_elapsed"]
+            if self.breakage is not None:
+                self.breakage.set_state(state["breakage"])
+        self.reload(folder / state["restart"], state)
+        if self.is_root and folder.resolve() != self.run_dir.resolve():
+            write_text(self.run_dir / "specimen.json", json.dumps(
+                dict(source=str(folder.resolve()), restart=state["restart"]), indent=2))
 
     # ------------------------------------------------------------------ stage 1
     def prepare(self) -> None:
@@ -334,25 +446,36 @@ class OedometerTest:
     def displacement(self) -> float:
         return (self.z_top0 - self.plate_z("top")) + (self.plate_z("bottom") - self.z_bottom0)
 
-    def compress(self) -> None:
+    def _compress_elapsed(self) -> float:
+        t0 = getattr(self, "_t_compress", None)
+        return self._elapsed_before + (wallclock.monotonic() - t0 if t0 is not None else 0.0)
+
+    def compress(self, resume: dict | None = None) -> None:
         c = self.cfg.compression
         session = self.session
-        self.apply_templates("compress")
-        t_stage, run0, calls0 = wallclock.monotonic(), session.run_seconds, session.run_calls
-        if self.breakage is not None:
-            self.breakage.setup(self)
+        self._t_compress = wallclock.monotonic()
+        run0, calls0 = session.run_seconds, session.run_calls
         v = c.plate_speed
-        self.set_plate_velocity("bottom", +v)
-        self.set_plate_velocity("top", -v)
         closing = 2.0 * v
         n_snap = int(round(c.displacement / c.snapshot_interval))
         targets = [min(c.snapshot_interval * k, c.displacement) for k in range(1, n_snap + 1)]
         if targets[-1] < c.displacement * (1 - 1e-9):
             targets.append(c.displacement)
-        self.prog = Progress("compress", self.progress_enabled)
-        self.take_snapshot()
+        self.prog = Progress("compress", self.progress_enabled, label=self.cfg.run.name)
+        if resume is None:
+            self.apply_templates("compress")
+            if self.breakage is not None:
+                self.breakage.setup(self)
+            self.set_plate_velocity("bottom", +v)
+            self.set_plate_velocity("top", -v)
+            self.take_snapshot()
+            self.checkpoint("compress", next_target=0)
+            start = 0
+        else:
+            start = resume["next_target"]
         since_progress = 0
-        for target in targets:
+        for k in range(start, len(targets)):
+            target = targets[k]
             while True:
                 rem = target - self.displacement()
                 if rem <= 1e-12 * self.cfg.specimen.height:
@@ -363,6 +486,7 @@ class OedometerTest:
                 self.set_timestep(rem / (closing * n_steps))
                 chunk = self.breakage.chunk_steps() if self.breakage is not None else c.chunk_steps
                 steps = min(chunk, n_steps)
+                self.atom_steps += session.natoms * steps
                 session.run(steps)
                 if self.breakage is not None:
                     self.events_total += self.breakage.after_chunk(self, steps)
@@ -371,6 +495,7 @@ class OedometerTest:
                     since_progress = 0
                     self._progress_line()
             self.take_snapshot()
+            self.checkpoint("compress", next_target=k + 1)
         self.set_plate_velocity("bottom", 0.0)
         self.set_plate_velocity("top", 0.0)
         last = self.snapshots[-1]
@@ -378,8 +503,10 @@ class OedometerTest:
             displacement=last["displacement"], stress_vertical=last["stress_vertical"],
             void_ratio=last["void_ratio"], particles=last["particles"], events=self.events_total,
             steps=last["step"], snapshots=len(self.snapshots),
-            wall_time=wallclock.monotonic() - t_stage, lammps_run_time=session.run_seconds - run0,
-            run_calls=session.run_calls - calls0)
+            wall_time=self._compress_elapsed(), atom_steps=self.atom_steps,
+            atom_steps_per_s=self.atom_steps / max(self._compress_elapsed(), 1e-9),
+            lammps_run_time_since_start=session.run_seconds - run0,
+            run_calls_since_start=session.run_calls - calls0)
         self.prog.done(f"displacement {last['displacement'] * 1e3:.3f} mm, "
                        f"stress {last['stress_vertical'] / 1e6:.3f} MPa, e = {last['void_ratio']:.4f}, "
                        f"{last['particles']} particles, {self.events_total} breakage events")
