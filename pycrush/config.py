@@ -132,6 +132,9 @@ class NumericsSection:
                                    doc="time step = safety x Rayleigh step of the smallest particle")
     neighbor_skin_fraction: float = _spec(0.1, lo=0.01, hi=1.0, doc="neighbour skin / smallest diameter")
     thermo_every: int = _spec(1000, lo=1)
+    kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
+                                        doc="stop the run when the kinetic energy exceeds this x the "
+                                            "work the plates did during compression (a blow-up)")
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,9 @@
 Layout of analysis.h5 (SI units; every dataset has a 'unit' attribute):
 
     /snapshots/NNNN/particles/{id, diameter, mass, generation, parent, position, velocity}
-    /snapshots/NNNN/contacts/{id1, id2, normal_force, normal, point}   (id2 < 0: wall)
+    /snapshots/NNNN/contacts/{id1, id2, normal_force, normal, point, branch}   (id2 < 0: wall;
+                     branch = contact point - centre of id1)
+    attrs of /snapshots/NNNN: the snapshot's row of results.h5:/compression
     /snapshots/NNNN/{force_pdf_x, force_pdf, coordination, coordination_pdf,
                      rose_theta, rose_share, rose_mean_force}
     /series/<column>          one value per snapshot (stress, e, alpha, B_r, p, fabric ...)
@@ -37,7 +39,7 @@ from .particle_stress import mean_particle_stress
 
 UNITS = {"id": "", "diameter": "m", "mass": "kg", "generation": "", "parent": "",
          "position": "m", "velocity": "m/s", "id1": "", "id2": "", "normal_force": "N",
-         "normal": "", "point": "m", "force_pdf_x": "f_n/<f_n>", "force_pdf": "",
+         "normal": "", "point": "m", "branch": "m", "force_pdf_x": "f_n/<f_n>", "force_pdf": "",
          "coordination": "", "coordination_pdf": "", "rose_theta": "rad", "rose_share": "",
          "rose_mean_force": "N", "sizes": "m", "number_exceeding": "", "fraction_finer": "",
          "stress_vertical": "Pa", "void_ratio": "", "displacement": "m", "strain": "",
@@ -107,7 +109,7 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
             particles=dict(id=p.id, diameter=d, mass=p.mass, generation=p.generation,
                            parent=p.parent, position=p.position, velocity=p.velocity),
             contacts=dict(id1=c.id1, id2=c.id2, normal_force=c.normal_force, normal=c.normal,
-                          point=c.point),
+                          point=c.point, branch=c.point - p.position[np.searchsorted(p.id, c.id1)]),
             extra=dict(force_pdf_x=fx, force_pdf=fpdf, coordination=zx, coordination_pdf=zpdf,
                        rose_theta=th, rose_share=share, rose_mean_force=mf)))
         prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
@@ -142,8 +144,8 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
                         put(gs, name, v)
                 for name, v in s["extra"].items():
                     put(g, name, v)
-                for key in ("stress_vertical", "void_ratio", "displacement"):
-                    g.attrs[key] = float(series[key][k])
+                for key, values in comp.items():       # the global row of the snapshot
+                    g.attrs[key] = float(values[k])
             gs = h5.create_group("series")
             for name, v in series.items():
                 put(gs, name, v)

@@ -19,7 +19,7 @@ import numpy as np
 from ..config import Config
 from ..fragments import load_pattern, study_configuration
 from .criterion import Assessment, assess, effective_modulus
-from .replacement import plan_replacement, ramp_radius
+from .replacement import confine_to_cylinder, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
 EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
@@ -28,7 +28,8 @@ EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": 
                "contact": "0 particle, -1 bottom, -2 top, -3 side", "other_id": "",
                "fragments": "", "first_fragment_id": ""}
 CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "",
-               "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J"}
+               "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J",
+               "fragments_moved_inside": ""}
 
 
 class DecisionMismatch(RuntimeError):
@@ -192,7 +193,7 @@ class BreakageController:
             self.verified_checks = getattr(self, "verified_checks", 0) + 1
         row = dict(check_step=session.step, check_time=session.time, broken=len(ids),
                    ratio_max=ratio_max, ke_before=np.nan, ke_after_ramp=np.nan,
-                   ke_bound=np.nan)
+                   ke_bound=np.nan, fragments_moved_inside=0)
         self.checks.append(row)
         self.last_ratio_max = ratio_max
         if len(ids) == 0:
@@ -203,6 +204,10 @@ class BreakageController:
                                 parents.mass, parents.velocity, parents.omega,
                                 parents.generation, self.next_id, self.rng)
         self.next_id += len(plan.ids)
+        plan.position, moved = confine_to_cylinder(plan.position, plan.radius_start,
+                                                   self.cfg.specimen.radius,
+                                                   test.plate_z("bottom"), test.plate_z("top"))
+        row["fragments_moved_inside"] = int(moved.sum())
         session.delete_particles(parents.id)
         session.create_particles(plan.ids, plan.position, plan.radius_start, plan.mass,
                                  velocity=plan.velocity, generation=plan.generation,

@@ -61,3 +61,26 @@ def ramp_radius(radius_start, radius_final, age_steps, ramp_steps: int):
     """Linear radius ramp-up: r(t) = r0 + (r1 - r0) min(1, t / T)."""
     f = np.clip(np.asarray(age_steps, float) / ramp_steps, 0.0, 1.0)
     return radius_start + (radius_final - radius_start) * f
+
+
+def confine_to_cylinder(position, radius, cylinder_radius: float, z_bottom: float, z_top: float):
+    """Move fragment centres inside the container so that each inscribed fragment is clear of
+    every wall by its own radius.
+
+    A parent pressed into a wall overlaps it by delta; a fragment of radius r < delta tangent
+    to the parent's surface there would have its centre beyond the wall, where a region wall
+    exerts no force, and would escape. Such a fragment is moved along the wall normal until
+    it just touches the wall. Returns (new positions, boolean mask of moved fragments).
+    """
+    x = np.array(position, float, copy=True)
+    r = np.asarray(radius, float)
+    rho = np.hypot(x[:, 0], x[:, 1])
+    rmax = cylinder_radius - r
+    out = rho > rmax
+    scale = np.where(out, rmax / np.where(rho > 0, rho, 1.0), 1.0)
+    x[:, 0] *= scale
+    x[:, 1] *= scale
+    z = np.clip(x[:, 2], z_bottom + r, z_top - r)
+    moved = out | (z != x[:, 2])
+    x[:, 2] = z
+    return x, moved

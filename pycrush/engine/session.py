@@ -221,7 +221,16 @@ class LammpsSession:
         self._computes_defined = True
         self._needs_setup = True  # local computes need an initialised neighbour list
 
+    def _ensure_setup(self) -> None:
+        """Computes defined since the last run are not initialised (compute ke's prefactor is
+        set in init(): it read 3.8e234 J right after a reload): set up with 'run 0' first."""
+        self.define_measurements()
+        if getattr(self, "_needs_setup", False):
+            self.command("run 0 post no")
+            self._needs_setup = False
+
     def _global_scalar(self, cid: str) -> float:
+        self._ensure_setup()
         lm = self._lm
         return float(self.lmp.numpy.extract_compute(cid, lm.LMP_STYLE_GLOBAL, lm.LMP_TYPE_SCALAR))
 
@@ -306,9 +315,7 @@ class LammpsSession:
 
         Reads the state of the last completed step; call after a run.
         """
-        self.define_measurements()
-        if getattr(self, "_needs_setup", False):
-            self.command("run 0 post no")
+        self._ensure_setup()
         if particles is None:
             particles = self.particles()
         data, ids = self._local_pairs()
@@ -375,9 +382,7 @@ class LammpsSession:
         Keys: pid, other (id or wall code), force [N], r_particle, r_other [m], strength [Pa],
         growing.
         """
-        self.define_measurements()
-        if getattr(self, "_needs_setup", False):
-            self.command("run 0 post no")
+        self._ensure_setup()
         nlocal = self._nlocal()
         nall = nlocal + int(self.lmp.extract_setting("nghost"))
         def per_atom(name, dtype=float):

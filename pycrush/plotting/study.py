@@ -118,13 +118,21 @@ def plot_fabric(runs, ax=None):
     return _vs_stress(runs, "fabric_deviator", "fabric deviator Phi_1 - Phi_3 [-]", ax=ax)
 
 
-def plot_rose(runs, which="share", ax=None):
+def plot_rose(runs, which="share", ax=None, snapshots=None):
+    """Final snapshot of every run; for a single run also the start and the middle (or the
+    snapshot indices given)."""
     fig, ax = _ax(ax, polar=True)
     for label, a in runs.items():
-        snap = a["snapshots"][-1]
-        th = snap["rose_theta"]
-        val = snap["rose_share"] if which == "share" else snap["rose_mean_force"]
-        ax.plot(np.r_[th, th[0]], np.r_[val, val[0]], label=label)
+        n = len(a["snapshots"])
+        chosen = snapshots if snapshots is not None else (
+            sorted({0, n // 2, n - 1}) if len(runs) == 1 else [n - 1])
+        for k in chosen:
+            snap = a["snapshots"][k]
+            th = snap["rose_theta"]
+            val = snap["rose_share"] if which == "share" else snap["rose_mean_force"]
+            stress = a["series"]["stress_vertical"][k] / 1e6
+            ax.plot(np.r_[th, th[0]], np.r_[val, val[0]],
+                    label=f"{label}, {stress:.1f} MPa" if len(runs) > 1 or len(chosen) > 1 else label)
     ax.set_title("contact normals (share of contacts)" if which == "share"
                  else "mean normal contact force [N]", fontsize=9)
     ax.text(0.0, -0.12, "normals projected on the vertical x-z plane (90 deg = up)",

@@ -276,6 +276,8 @@ class OedometerTest:
                      snapshots=self.snapshots, stage_reports=self.stage_reports,
                      events_total=self.events_total, z_bottom0=self.z_bottom0, z_top0=self.z_top0,
                      mass_initial=self.mass_initial, atom_steps=self.atom_steps,
+                     energy=[getattr(self, "plate_work", 0.0), getattr(self, "_last_disp", 0.0),
+                             getattr(self, "_last_force", 0.0), getattr(self, "_ke0", 0.0)],
                      compress_elapsed=self._compress_elapsed(),
                      plates={v: session.variable(v) for v in self.PLATE_VARIABLES},
                      breakage=self.breakage.get_state() if (self.breakage is not None and
@@ -315,6 +317,7 @@ class OedometerTest:
             self.snapshots = [dict(r) for r in state["snapshots"]]
             self.events_total = state["events_total"]
             self.atom_steps = state["atom_steps"]
+            self.plate_work, self._last_disp, self._last_force, self._ke0 = state["energy"]
             self._elapsed_before = state["compress_elapsed"]
             if self.breakage is not None:
                 self.breakage.set_state(state["breakage"])
@@ -468,6 +471,9 @@ class OedometerTest:
                 self.breakage.setup(self)
             self.set_plate_velocity("bottom", +v)
             self.set_plate_velocity("top", -v)
+            self.plate_work, self._last_disp = 0.0, 0.0
+            self._last_force = float(np.mean(self.plate_stresses())) * self.area
+            self._ke0 = session.kinetic_energy()
             self.take_snapshot()
             self.checkpoint("compress", next_target=0)
             start = 0
@@ -519,10 +525,31 @@ class OedometerTest:
             return self._rmin_cache
         return self.breakage.radius_min(self)
 
+    def _check_energy(self, sb: float, st: float) -> None:
+        """Kinetic energy cannot exceed the work fed in: if it does, the integration blew up.
+
+        The plate work is accumulated with the trapezoidal rule between checks, from the
+        start of compression; the stored elastic energy at that time is not counted, so the
+        kinetic energy of the consolidated state is allowed on top.
+        """
+        d = self.displacement()
+        f = 0.5 * (sb + st) * self.area
+        self.plate_work += 0.5 * (f + self._last_force) * (d - self._last_disp)
+        self._last_force, self._last_disp = f, d
+        ke = self.session.kinetic_energy()
+        limit = self.cfg.numerics.kinetic_energy_limit * (self.plate_work + self._ke0)
+        if ke > limit:
+            raise RunFailed(f"compress: kinetic energy {ke:.3g} J exceeds "
+                            f"{self.cfg.numerics.kinetic_energy_limit:g} x the work done by the "
+                            f"plates plus the initial kinetic energy ({limit:.3g} J): numerical blow-up at displacement "
+                            f"{d * 1e3:.4f} mm; reduce [numerics].timestep_safety, the plate speed, or "
+                            f"lengthen [breakage].ramp_steps")
+
     def _progress_line(self) -> None:
         c = self.cfg.compression
         sb, st = self.plate_stresses()
         self._check_finite("compress", sb, st)
+        self._check_energy(sb, st)
         d = self.displacement()
         self.prog.update(d / c.displacement,
                          strain=f"{100 * d / (self.z_top0 - self.z_bottom0):.2f}%",

@@ -74,3 +74,21 @@ def test_run_folder_has_everything_to_reproduce(tiny_run):
     area = np.pi * tiny_run["cfg"].specimen.radius ** 2
     f_top = contacts.normal_force[contacts.id2 == -2].sum()
     assert f_top / area == pytest.approx(comp["stress_top"][4], rel=1e-6)
+
+
+def test_kinetic_energy_blow_up_stops_the_run_and_keeps_files(tmp_path, tiny_config_path, capsys):
+    # a limit no real run can meet (1e-9 x plate work) must trip the energy check
+    from pycrush.cli import main
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(tiny_config_path.read_text() + "\n[numerics]\nkinetic_energy_limit = 1e-9\n")
+    out = tmp_path / "run"
+    assert main(["run", str(cfg), "-o", str(out), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "kinetic energy" in err and "blow-up" in err and "files written so far are kept" in err
+    assert (out / "results.h5").is_file() and (out / "snapshots" / "atoms.0000.lammpstrj").is_file()
+
+
+def test_real_runs_stay_far_below_the_energy_limit(tiny_run):
+    test = tiny_run["test"]
+    ke = read_table(tiny_run["run_dir"] / "results.h5", "compression")["kinetic_energy"]
+    assert test.plate_work > 0 and ke.max() < 1e-3 * test.plate_work

@@ -100,3 +100,20 @@ def test_replacement_conserves_mass_momentum_and_fits_inside():
 
 def test_ramp_is_linear_and_stops_at_final():
     assert ramp_radius(1.0, 1.4, [0, 50, 100, 200], 100) == pytest.approx([1.0, 1.2, 1.4, 1.4])
+
+
+def test_fragments_beyond_a_wall_are_moved_inside():
+    from pycrush.breakage.replacement import confine_to_cylinder
+    # a parent of radius 1 mm pressed 0.1 mm into the side wall (R 10 mm) and the bottom plate
+    cfg = study_configuration(45)
+    rng = np.random.default_rng(0)
+    centre = np.array([[8.9e-3 * np.cos(0.3), 8.9e-3 * np.sin(0.3), 0.9e-3]])
+    plan = plan_replacement(cfg, [1], centre, [1e-3], [1e-5], np.zeros((1, 3)), np.zeros((1, 3)),
+                            [0], 100, rng)
+    pos, r = plan.position, plan.radius_start
+    x, moved = confine_to_cylinder(pos, r, 10e-3, 0.0, 20e-3)
+    assert np.all(np.hypot(x[:, 0], x[:, 1]) + r <= 10e-3 * (1 + 1e-12))
+    assert np.all(x[:, 2] - r >= -1e-15)
+    assert np.array_equal(x[~moved], pos[~moved])
+    before_out = (np.hypot(pos[:, 0], pos[:, 1]) + r > 10e-3) | (pos[:, 2] - r < 0)
+    assert np.array_equal(moved, before_out) and moved.any()
