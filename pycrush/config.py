@@ -288,6 +288,17 @@ def _check_consistency(cfg: Config) -> None:
             f"{s.void_ratio:g} the particles would start at solid fraction {phi_start:.2f}; must be <= "
             f"{(0.25 * (1 + s.void_ratio)) ** (1 / 3):.3f} so random placement can succeed")
     c = cfg.compression
+    # quasi-static loading: inertial number I = strain rate x d x sqrt(rho / p) at the
+    # consolidation stress (the lowest stress of the loading) must stay below 1e-2
+    d_mean = 0.5 * (s.d_min + s.d_max)
+    rate = 2.0 * c.plate_speed / s.height
+    i_num = rate * d_mean * math.sqrt(cfg.material.density_kg_m3 / cfg.consolidation.stress)
+    if i_num > 1e-2:
+        v_max = 1e-2 / (2.0 / s.height * d_mean * math.sqrt(cfg.material.density_kg_m3 /
+                                                            cfg.consolidation.stress))
+        raise ConfigError(f"[compression].plate_speed_m_s = {c.plate_speed_m_s:g}: inertial number "
+                          f"{i_num:.2g} at the consolidation stress is above 1e-2 (not quasi-static); "
+                          f"must be <= {v_max:.3g} m/s for this specimen")
     if c.displacement_mm >= 0.9 * s.height_mm:
         raise ConfigError(f"[compression].displacement_mm = {c.displacement_mm:g}: must be < 0.9 x "
                           f"[specimen].height_mm = {0.9 * s.height_mm:g}")

@@ -35,6 +35,7 @@ def test_shipped_inputs_load(root):
     ({"compression": {"displacement_mm": 14.0}}, r"\[compression\]\.displacement_mm = 14: must be <"),
     ({"specimen": {"growth_start_fraction": 0.9}}, r"growth_start_fraction = 0.9: .*solid fraction"),
     ({"run": {"seed": True}}, r"\[run\]\.seed = True"),
+    ({"compression": {"plate_speed_m_s": 1.0}}, r"\[compression\]\.plate_speed_m_s = 1: inertial number .* must be <= 0\.123 m/s"),
 ])
 def test_bad_inputs_name_the_key(data, message):
     with pytest.raises(ConfigError, match=message) as exc:
