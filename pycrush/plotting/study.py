@@ -23,10 +23,15 @@ def _ax(ax, polar=False):
     return ax.figure, ax
 
 
-def _tidy(ax):
-    from matplotlib.ticker import NullFormatter
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.yaxis.set_minor_formatter(NullFormatter())
+def _finish(ax, xlabel, ylabel, log=False):
+    """Axis labels (with units), legend, and no minor tick labels on log axes."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=7)
+    if log:
+        from matplotlib.ticker import NullFormatter
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def plot_gradation_number(runs, ax=None):
@@ -40,10 +45,7 @@ def plot_gradation_number(runs, ax=None):
             keep = n > 0
             ax.loglog(g["sizes"][keep] * 1e3, n[keep], drawstyle="steps-post",
                       label=f"{s['stress_vertical'][k] / 1e6:.1f} MPa" if single else label)
-    ax.set_xlabel("particle diameter d [mm]")
-    ax.set_ylabel("number of particles N(D > d) [-]")
-    ax.legend(fontsize=7)
-    _tidy(ax)
+    _finish(ax, "particle diameter d [mm]", "number of particles N(D > d) [-]", log=True)
     return fig
 
 
@@ -61,10 +63,7 @@ def plot_gradation_mass(runs, ax=None):
             dm = g["sizes"][0] / 0.9
             ax.semilogx(g["sizes"] * 1e3, 100 * einav_gradation(g["sizes"], alpha, dm, at["d_max_initial"]),
                         "k--", lw=0.8, label=f"Einav limit, alpha = {alpha:.2f}" + ("" if single else f" ({label})"))
-    ax.set_xlabel("particle diameter d [mm]")
-    ax.set_ylabel("mass finer than d [%]")
-    ax.legend(fontsize=7)
-    _tidy(ax)
+    _finish(ax, "particle diameter d [mm]", "mass finer than d [%]", log=True)
     return fig
 
 
@@ -73,10 +72,7 @@ def _vs_stress(runs, key, ylabel, scale=1.0, ax=None, logx=True):
     for label, a in runs.items():
         s = a["series"]
         (ax.semilogx if logx else ax.plot)(s["stress_vertical"] / 1e6, s[key] * scale, "o-", ms=3, label=label)
-    ax.set_xlabel("vertical stress sigma_v [MPa]")
-    ax.set_ylabel(ylabel)
-    ax.legend(fontsize=7)
-    _tidy(ax)
+    _finish(ax, "vertical stress sigma_v [MPa]", ylabel, log=True)
     return fig
 
 
@@ -107,10 +103,7 @@ def plot_particle_stress(runs, ax=None):
         ax.loglog(s["stress_vertical"] / 1e6, s["p_mean"] / 1e6, "o-", ms=3, label=f"{label}: mean over particles")
         ax.loglog(s["stress_vertical"] / 1e6, s["p_volume_weighted"] / 1e6, "s--", ms=3,
                   label=f"{label}: volume-weighted")
-    ax.set_xlabel("vertical stress sigma_v [MPa]")
-    ax.set_ylabel("average particle stress p [MPa]")
-    ax.legend(fontsize=7)
-    _tidy(ax)
+    _finish(ax, "vertical stress sigma_v [MPa]", "average particle stress p [MPa]", log=True)
     return fig
 
 
@@ -147,9 +140,7 @@ def plot_force_pdf(runs, ax=None):
         snap = a["snapshots"][-1]
         x, p = snap["force_pdf_x"], snap["force_pdf"]
         ax.semilogy(x[p > 0], p[p > 0], ".-", label=label)
-    ax.set_xlabel("normalised normal contact force f_n / <f_n> [-]")
-    ax.set_ylabel("probability density [-] (bin 0.05)")
-    ax.legend(fontsize=7)
+    _finish(ax, "normalised normal contact force f_n / <f_n> [-]", "probability density [-] (bin 0.05)")
     return fig
 
 
@@ -159,9 +150,7 @@ def plot_coordination_pdf(runs, ax=None):
     for i, (label, a) in enumerate(runs.items()):
         snap = a["snapshots"][-1]
         ax.bar(snap["coordination"] + i * width, snap["coordination_pdf"], width=width, label=label)
-    ax.set_xlabel("coordination number Z (particle contacts) [-]")
-    ax.set_ylabel("probability [-]")
-    ax.legend(fontsize=7)
+    _finish(ax, "coordination number Z (particle contacts) [-]", "probability [-]")
     return fig
 
 
