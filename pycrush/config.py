@@ -33,6 +33,10 @@ class RunSection:
     seed: int = _spec(1, lo=0, doc="seed of every random choice (placement, orientation, strength)")
     output: str = _spec("", doc="run folder; default runs/<name>; relative paths are from the working directory")
     templates: str = _spec("", doc="folder of the user's own LAMMPS templates; default: the project's templates/")
+    preset: str = _spec("", choices=("", "fast"),
+                        doc="'' = every default faithful to the paper; 'fast' = the measured "
+                            "speed/accuracy trade-off of docs/speed-vs-error.md (keys set in the "
+                            "file still win)")
 
 
 @dataclass(frozen=True)
@@ -132,6 +136,16 @@ class NumericsSection:
                                    doc="time step = safety x Rayleigh step of the smallest particle")
     neighbor_skin_fraction: float = _spec(0.1, lo=0.01, hi=1.0, doc="neighbour skin / smallest diameter")
     thermo_every: int = _spec(1000, lo=1)
+    contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
+                             doc="hertz/material: pair granular, Tsuji damping (faithful); "
+                                 "hertz/history: gran/hertz/history, the same Hertz-Mindlin "
+                                 "stiffness, viscous damping matched to Tsuji's at the "
+                                 "consolidation contact force (faster; has an OpenMP variant)")
+    density_scaling: float = _spec(1.0, lo=1.0, hi=1e4,
+                                   doc="every mass x this factor (time step grows with its square "
+                                       "root; the inertial number too): quasi-static speed-up")
+    omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
+                                                  "package; only hertz/history has /omp pair code)")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
                                         doc="stop the run when the kinetic energy exceeds this x the "
                                             "work the plates did during compression (a blow-up)")
@@ -202,6 +216,11 @@ class Config:
     numerics: NumericsSection = NumericsSection()
     breakage: BreakageSection = BreakageSection()
     source: str = ""  # path of the TOML file it came from, "" if built in code
+
+    @property
+    def simulation_density(self) -> float:
+        """Density LAMMPS integrates with [kg/m3]: the material's x [numerics].density_scaling."""
+        return self.material.density_kg_m3 * self.numerics.density_scaling
 
     def run_dir(self) -> Path:
         return Path(self.run.output or f"runs/{self.run.name}")
@@ -292,19 +311,46 @@ def _check_consistency(cfg: Config) -> None:
     # consolidation stress (the lowest stress of the loading) must stay below 1e-2
     d_mean = 0.5 * (s.d_min + s.d_max)
     rate = 2.0 * c.plate_speed / s.height
-    i_num = rate * d_mean * math.sqrt(cfg.material.density_kg_m3 / cfg.consolidation.stress)
+    # (with the scaled density: mass scaling slows the grains' response like a faster loading)
+    rho = cfg.simulation_density
+    i_num = rate * d_mean * math.sqrt(rho / cfg.consolidation.stress)
     if i_num > 1e-2:
-        v_max = 1e-2 / (2.0 / s.height * d_mean * math.sqrt(cfg.material.density_kg_m3 /
-                                                            cfg.consolidation.stress))
+        v_max = 1e-2 / (2.0 / s.height * d_mean * math.sqrt(rho / cfg.consolidation.stress))
+        scaled = (f" with [numerics].density_scaling = {cfg.numerics.density_scaling:g}"
+                  if cfg.numerics.density_scaling != 1.0 else "")
         raise ConfigError(f"[compression].plate_speed_m_s = {c.plate_speed_m_s:g}: inertial number "
-                          f"{i_num:.2g} at the consolidation stress is above 1e-2 (not quasi-static); "
-                          f"must be <= {v_max:.3g} m/s for this specimen")
+                          f"{i_num:.2g} at the consolidation stress is above 1e-2 (not quasi-static)"
+                          f"{scaled}; must be <= {v_max:.3g} m/s for this specimen")
     if c.displacement_mm >= 0.9 * s.height_mm:
         raise ConfigError(f"[compression].displacement_mm = {c.displacement_mm:g}: must be < 0.9 x "
                           f"[specimen].height_mm = {0.9 * s.height_mm:g}")
     if c.snapshot_interval_mm > c.displacement_mm:
         raise ConfigError(f"[compression].snapshot_interval_mm = {c.snapshot_interval_mm:g}: must be <= "
                           f"displacement_mm = {c.displacement_mm:g}")
+
+
+# Presets: values that replace defaults (never keys the user set). "fast" is the measured
+# recommendation of benchmarks/speed_vs_error.py (docs/speed-vs-error.md): change it only
+# together with a new measurement.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "": {},
+    "fast": {
+        "numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5},
+        "breakage": {"check_interval": 300},
+    },
+}
+
+
+def apply_preset(data: dict[str, Any]) -> dict[str, Any]:
+    """The nested dict with the preset's values filled in under the user's own keys."""
+    run = data.get("run", {})
+    name = run.get("preset", "") if isinstance(run, dict) else ""
+    if name not in PRESETS:
+        build_section("run", {"preset": name})   # raises the one-line error
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for section, values in PRESETS[name].items():
+        out[section] = {**values, **out.get(section, {})}
+    return out
 
 
 def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
@@ -314,6 +360,7 @@ def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
             raise ConfigError(f"[{name}]: unknown section; allowed sections: {', '.join(SECTIONS)}")
         if not isinstance(values, dict):
             raise ConfigError(f"[{name}]: must be a table of keys, got {values!r}")
+    data = apply_preset(data)
     sections = {name: build_section(name, data.get(name, {})) for name in SECTIONS}
     cfg = Config(**sections, source=str(source))
     _check_consistency(cfg)

@@ -1,6 +1,8 @@
 """Small closed-form mechanics used by the protocol (pure functions, SI units)."""
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -34,3 +36,77 @@ def void_ratio(total_volume: float, solid_volume: float) -> float:
 def inertial_number(strain_rate: float, diameter: float, density: float, pressure: float) -> float:
     """I = strain_rate d sqrt(rho / p): below ~1e-3 a shear/compression is quasi-static."""
     return float(strain_rate * diameter * np.sqrt(density / pressure))
+
+
+def tsuji_alpha(restitution: float) -> float:
+    """Tsuji's damping prefactor alpha(e), the polynomial LAMMPS' 'damping tsuji' uses."""
+    e = restitution
+    return float(1.2728 - 4.2783 * e + 11.087 * e ** 2 - 22.348 * e ** 3 + 27.467 * e ** 4
+                 - 18.022 * e ** 5 + 4.8218 * e ** 6)
+
+
+def _impact(beta: float, power: float, peak: float = 1.0) -> float:
+    """Restitution of x'' = -x^1.5 - beta x^power x' (a damped Hertz impact in units where
+    the peak overlap is ``peak``): Tsuji is power 1/4 (e independent of speed), viscous
+    gran/hertz/history power 1/2. The impact speed is the one that reaches ``peak``."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    def run(u0):
+        def rhs(_, y):
+            x = max(y[0], 0.0)
+            return [y[1], -x ** 1.5 - beta * x ** power * y[1]]
+        out = lambda _, y: y[0] + 1e-12 * u0          # noqa: E731 - back at contact
+        out.terminal, out.direction = True, -1
+        top = lambda _, y: y[1]                          # noqa: E731 - peak overlap
+        sol = solve_ivp(rhs, (0, 100.0 / max(u0, 1e-3) ** 0.2 + 100), [0.0, u0], events=[out, top],
+                        rtol=1e-8, atol=1e-10, max_step=0.05)
+        return sol.y_events[1][0][0], -sol.y_events[0][0][1] / u0
+    # undamped: u0 = sqrt(4/5) peak^(5/4); damping needs more
+    u0 = brentq(lambda u: run(u)[0] - peak, 0.5 * peak ** 1.25, 20.0 * peak ** 1.25, xtol=1e-7)
+    return run(u0)[1]
+
+
+@functools.lru_cache(maxsize=32)
+def _viscous_damping(restitution: float) -> tuple[float, float]:
+    """(beta, e): the dimensionless viscous damping whose reference impact restitutes like
+    LAMMPS' Tsuji damping for ``restitution``, and that restitution (speed independent)."""
+    from scipy.optimize import brentq
+    alpha = tsuji_alpha(restitution)
+    e_tsuji = _impact(alpha, 0.25)
+    beta = brentq(lambda b: _impact(b, 0.5) - e_tsuji, 0.1 * alpha, 10.0 * alpha, xtol=1e-6)
+    return float(beta), float(e_tsuji)
+
+
+def hertz_history_coefficients(shear_modulus: float, poisson_ratio: float, restitution: float,
+                               density: float, diameter: float, force: float,
+                               wall: bool = False) -> dict[str, float]:
+    """Coefficients of ``gran/hertz/history`` equivalent to pair granular hertz/material.
+
+    Stiffness is exactly Hertz-Mindlin of equal grains: F_n = K_n a delta with a = sqrt(R* delta)
+    and K_n = 4/3 E* = 4 G / (3 (1 - nu)); tangential K_t = 8 G* = 4 G / (2 - nu).
+    Damping cannot be matched at every overlap: Tsuji's coefficient alpha sqrt(m* K_n a)
+    grows as a^(1/2), gran/hertz/history's m* gamma_n a as a, so Tsuji's restitution is the
+    same at every impact speed and the viscous one is not. gamma_n [1/(s m)] is chosen so that
+    both laws give the same restitution for the impact whose peak force is ``force``, between
+    two grains of ``diameter`` (pycrush: the mean grain at the consolidation stress, F = sigma
+    d^2); harder impacts are then damped more than Tsuji's, softer ones less. ``wall``: a grain
+    on a flat wall (R* = R, m* = m). gamma_t = gamma_n, as pair granular's 'mindlin NULL 1.0'
+    damps tangentially with the normal coefficient.
+    """
+    g, nu = shear_modulus, poisson_ratio
+    k_n = 4.0 * g / (3.0 * (1.0 - nu))
+    k_t = 4.0 * g / (2.0 - nu)
+    mass = density * np.pi / 6.0 * diameter ** 3
+    r_star = diameter / 2.0 if wall else diameter / 4.0
+    m_star = mass if wall else mass / 2.0
+    # F = K_n sqrt(R*) delta^1.5  ->  delta_ref, a_ref = sqrt(R* delta_ref)
+    delta = (force / (k_n * np.sqrt(r_star))) ** (2.0 / 3.0)
+    a_ref = np.sqrt(r_star * delta)
+    # dimensionless (overlap / delta_ref, time / tau, tau^2 = m* / (K_n sqrt(R*) delta_ref^0.5)):
+    # Tsuji's damping is alpha x^(1/4) x', the viscous one beta x^(1/2) x', beta = gamma_n a_ref tau
+    beta, e_tsuji = _viscous_damping(restitution)
+    tau = np.sqrt(m_star / (k_n * a_ref))
+    gamma_n = beta / (a_ref * tau)
+    return dict(kn=float(k_n), kt=float(k_t), gamma_n=float(gamma_n), gamma_t=float(gamma_n),
+                restitution_tsuji=float(e_tsuji))

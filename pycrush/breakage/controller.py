@@ -46,7 +46,7 @@ class BreakageController:
         self.rng = np.random.default_rng(b.seed)
         self.e_star = effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio)
         self.d_limit = b.comminution_limit * cfg.specimen.d_min
-        self.density = cfg.material.density_kg_m3
+        self.density = cfg.simulation_density
         self.events: list[dict] = []
         self.checks: list[dict] = []
         self.growing: list[dict] = []     # batches: ids, r0, r1, start step, check row

@@ -26,7 +26,8 @@ from ..config import Config, to_toml
 from ..io.atomic import write_text
 from ..io.contacts import write_contacts
 from ..io.store import write_results
-from ..mechanics import cylinder_volume, rayleigh_timestep, sphere_volume, void_ratio
+from ..mechanics import (cylinder_volume, hertz_history_coefficients, rayleigh_timestep,
+                         sphere_volume, void_ratio)
 from ..progress import Progress
 from ..state import WALL_SIDE, ContactTable, ParticleState
 from ..templates import render
@@ -136,10 +137,37 @@ class OedometerTest:
         return self.rank == 0
 
     def template_values(self) -> dict:
-        cfg, s, m = self.cfg, self.cfg.specimen, self.cfg.material
-        return dict(youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
-                    restitution=m.restitution, wall_friction=m.wall_friction,
-                    cylinder_radius=s.radius, zbot0=0.0, ztop0=s.height)
+        """Values of walls.lmp (plates at their initial heights)."""
+        s = self.cfg.specimen
+        return dict(cylinder_radius=s.radius, zbot0=0.0, ztop0=s.height)
+
+    def contact_law(self, friction: float) -> tuple[list[str], dict, list[str], dict]:
+        """Templates and values of the particle and wall contact law ([numerics].contact_law)."""
+        m, s = self.cfg.material, self.cfg.specimen
+        if self.cfg.numerics.contact_law == "hertz/material":
+            values = dict(youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
+                          restitution=m.restitution)
+            return ["contact"], dict(values, friction=friction), ["wall_contact"], \
+                dict(values, wall_friction=m.wall_friction)
+        # damping matched to Tsuji's at the mean grain's contact force at the consolidation
+        # stress, F = sigma d^2 (mechanics.hertz_history_coefficients says why one overlap)
+        d = 0.5 * (s.d_min + s.d_max)
+        args = (m.shear_modulus, m.poisson_ratio, m.restitution, self.cfg.simulation_density, d,
+                self.cfg.consolidation.stress * d * d)
+        pair = hertz_history_coefficients(*args)
+        wall = hertz_history_coefficients(*args, wall=True)
+        pair = {k: pair[k] for k in ("kn", "kt", "gamma_n", "gamma_t")}
+        return ["contact_history"], dict(pair, friction=friction), ["wall_contact_history"], \
+            dict(kn=wall["kn"], kt=wall["kt"], wall_gamma_n=wall["gamma_n"],
+                 wall_gamma_t=wall["gamma_t"], wall_friction=m.wall_friction)
+
+    def apply_accelerator(self) -> None:
+        """OpenMP threads ([numerics].omp_threads > 1): LAMMPS' OPENMP package, /omp styles
+        where they exist (gran/hertz/history, nve/sphere; pair granular has none)."""
+        threads = self.cfg.numerics.omp_threads
+        if threads > 1:
+            self.session.command(f"package omp {threads}")
+            self.session.command("suffix omp")
 
     def _render(self, names: list[str], values: dict) -> str:
         return render(names, values, self.cfg.run.templates or None)
@@ -160,29 +188,29 @@ class OedometerTest:
         s, m, n = self.cfg.specimen, self.cfg.material, self.cfg.numerics
         dt = self.timestep_for(s.d_min / 2 * s.growth_start_fraction)
         margin = s.d_max
-        contact = dict(youngs_modulus=m.youngs_modulus, poisson_ratio=m.poisson_ratio,
-                       restitution=m.restitution)
+        skin = n.neighbor_skin_fraction * s.d_min
+        grow_t, grow_v, wall_t, wall_v = self.contact_law(s.friction_during_growth)
+        load_t, load_v, _, _ = self.contact_law(m.friction)
         return {
-            "system": (["system", "state", "walls", "integrate"],
+            "system": (["system", "state", "walls", *wall_t, "integrate"],
                        dict(box_xy=s.radius + margin, box_zlo=-margin,
-                            box_zhi=1.6 * s.height + margin,
-                            neighbor_skin=n.neighbor_skin_fraction * s.d_min,
+                            box_zhi=1.6 * s.height + margin, neighbor_skin=skin,
                             timestep=dt, thermo_every=n.thermo_every,
-                            **self.template_values())),
-            "prepare": (["contact", "specimen"],
-                        dict(contact, friction=s.friction_during_growth, density=m.density_kg_m3)),
-            "consolidate": (["contact", "consolidate"], dict(contact, friction=m.friction)),
+                            **self.template_values(), **wall_v)),
+            "prepare": ([*grow_t, "specimen"], dict(grow_v, density=self.cfg.simulation_density)),
+            "consolidate": ([*load_t, "consolidate"], load_v),
             "compress": (["compress"], dict(thermo_every=n.thermo_every)),
-            "reload": (["restart", "state", "contact", "walls", "integrate", "compress"],
-                       dict(contact, friction=m.friction, restart_file="checkpoint.restart",
-                            neighbor_skin=n.neighbor_skin_fraction * s.d_min,
-                            timestep=dt, thermo_every=n.thermo_every, **self.template_values())),
+            "reload": (["restart", "state", *load_t, "walls", *wall_t, "integrate", "compress"],
+                       dict(load_v, restart_file="checkpoint.restart", neighbor_skin=skin,
+                            timestep=dt, thermo_every=n.thermo_every, **self.template_values(),
+                            **wall_v)),
         }
 
     def timestep_for(self, radius_min: float) -> float:
         m = self.cfg.material
         return float(self.cfg.numerics.timestep_safety *
-                     rayleigh_timestep(radius_min, m.density_kg_m3, m.shear_modulus, m.poisson_ratio))
+                     rayleigh_timestep(radius_min, self.cfg.simulation_density, m.shear_modulus,
+                                     m.poisson_ratio))
 
     def plate_z(self, which: str) -> float:
         return self.session.variable("pc_zbot" if which == "bottom" else "pc_ztop")
@@ -234,6 +262,7 @@ class OedometerTest:
             session.check_styles()
             self.lammps_version = session.version
             try:
+                self.apply_accelerator()
                 if state is None:
                     names, values = self._stage_templates()["system"]
                     session.commands(self._render(names, values))
@@ -276,6 +305,7 @@ class OedometerTest:
                      snapshots=self.snapshots, stage_reports=self.stage_reports,
                      events_total=self.events_total, z_bottom0=self.z_bottom0, z_top0=self.z_top0,
                      mass_initial=self.mass_initial, atom_steps=self.atom_steps,
+                     simulation_density=self.cfg.simulation_density,
                      energy=[getattr(self, "plate_work", 0.0), getattr(self, "_last_disp", 0.0),
                              getattr(self, "_last_force", 0.0), getattr(self, "_ke0", 0.0)],
                      compress_elapsed=self._compress_elapsed(),
@@ -295,6 +325,7 @@ class OedometerTest:
     def reload(self, restart: Path, state: dict) -> None:
         session = self.session
         session.clear()
+        self.apply_accelerator()
         names, values = self._stage_templates()["reload"]
         plates = state["plates"]
         z_now = {k: plates[f"pc_z{k}0"] + plates[f"pc_v{k}"] * (state["time"] - plates[f"pc_t{k}"])
@@ -322,6 +353,19 @@ class OedometerTest:
             if self.breakage is not None:
                 self.breakage.set_state(state["breakage"])
         self.reload(folder / state["restart"], state)
+        # a specimen prepared with another [numerics].density_scaling: rescale every mass
+        # (positions, radii and contacts are the specimen's; only inertia changes)
+        ratio = self.cfg.simulation_density / state.get("simulation_density",
+                                                        self.cfg.material.density_kg_m3)
+        if state["stage"] != "compress" and abs(ratio - 1.0) > 1e-12:
+            p = self.session.particles()
+            self.session.set_per_atom(p.id, mass=p.mass * ratio)
+            self.mass_initial *= ratio
+        elif abs(ratio - 1.0) > 1e-12:
+            raise CheckpointError(f"{folder}: checkpoint written with simulation density "
+                                  f"{state['simulation_density']:g} kg/m3; this configuration has "
+                                  f"{self.cfg.simulation_density:g} ([numerics].density_scaling "
+                                  f"changed during a compression)")
         if self.is_root and folder.resolve() != self.run_dir.resolve():
             write_text(self.run_dir / "specimen.json", json.dumps(
                 dict(source=str(folder.resolve()), restart=state["restart"]), indent=2))
@@ -338,7 +382,7 @@ class OedometerTest:
         centres = place_in_cylinder(f0 * r_final, s.radius, 0.0, s.height, self.rng)
         n = len(d)
         ids = np.arange(1, n + 1)
-        rho = m.density_kg_m3
+        rho = cfg.simulation_density
         self.mass_initial = float(np.sum(rho * sphere_volume(r_final)))
         session.create_particles(ids, centres, f0 * r_final, rho * sphere_volume(f0 * r_final),
                                  generation=np.zeros(n, np.int64), parent=np.zeros(n, np.int64),
@@ -443,7 +487,7 @@ class OedometerTest:
 
     def _solid_volume(self, particles: ParticleState) -> float:
         # mass / density, not 4/3 pi r^3: a growing fragment already carries its final mass
-        return float(particles.mass.sum() / self.cfg.material.density_kg_m3)
+        return float(particles.mass.sum() / self.cfg.simulation_density)
 
     # ------------------------------------------------------------------ stage 3
     def displacement(self) -> float:

@@ -92,3 +92,43 @@ def test_real_runs_stay_far_below_the_energy_limit(tiny_run):
     test = tiny_run["test"]
     ke = read_table(tiny_run["run_dir"] / "results.h5", "compression")["kinetic_energy"]
     assert test.plate_work > 0 and ke.max() < 1e-3 * test.plate_work
+
+
+def test_speed_knobs_compress_the_same_specimen(tiny_config_path, tmp_path):
+    """Mass scaling x4 with 2 OpenMP threads, and gran/hertz/history, compress the specimen the
+    faithful settings prepared.
+
+    Mass scaling: a time step twice as long and the same curve within 5 % (measured 1-6 %).
+    gran/hertz/history: the same Hertz-Mindlin contact (normal and tangential forces agree with
+    pair granular to 1 % on two spheres), but its damping grows with the overlap differently
+    from Tsuji's; on this 100-grain specimen the curve agrees at 5 % strain (6 %) and is 30 %
+    softer at 10 % strain, where rearrangements are dynamic. benchmarks/speed_vs_error.py
+    measures what that costs on the small sample. (Each law also prepares its own specimen
+    differently: the locked-in stress after radius expansion depends on the damping.)"""
+    import tomllib
+    from pycrush.config import config_from_dict
+    from pycrush.protocol.oedometer import OedometerTest
+    data = tomllib.loads(tiny_config_path.read_text())
+    data["compression"]["displacement_mm"] = 0.6
+    specimen = tmp_path / "specimen"
+    specimen.mkdir()
+    OedometerTest(config_from_dict(data), specimen, progress=False).run(stop_after="consolidate")
+    curves = {}
+    for name, numerics in (("ref", {}), ("mass", dict(omp_threads=2, density_scaling=4.0)),
+                           ("law", dict(contact_law="hertz/history"))):
+        out = tmp_path / name
+        out.mkdir()
+        OedometerTest(config_from_dict(dict(data, numerics=numerics)), out,
+                      progress=False).run(start_from=specimen)
+        curves[name] = read_table(out / "results.h5", "compression")
+    assert "2 OpenMP thread(s) per MPI task" in (tmp_path / "mass" / "log.lammps").read_text()
+    assert "pair_style      gran/hertz/history" in (tmp_path / "law" / "lammps_input.lmp").read_text()
+    ref, mass, law = curves["ref"], curves["mass"], curves["law"]
+    assert mass["timestep"][-1] / ref["timestep"][-1] == pytest.approx(2.0, rel=0.02)
+    for run in (mass, law):
+        np.testing.assert_allclose(run["displacement"], ref["displacement"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(run["void_ratio"], ref["void_ratio"], atol=1e-9)
+    # masses are scaled x4; the void ratio is not (solid volume = mass / scaled density)
+    assert mass["mass_total"][0] / ref["mass_total"][0] == pytest.approx(4.0, rel=1e-12)
+    np.testing.assert_allclose(mass["stress_vertical"][1:], ref["stress_vertical"][1:], rtol=0.05)
+    assert law["stress_vertical"][1] == pytest.approx(ref["stress_vertical"][1], rel=0.10)

@@ -36,6 +36,13 @@ def test_shipped_inputs_load(root):
     ({"specimen": {"growth_start_fraction": 0.9}}, r"growth_start_fraction = 0.9: .*solid fraction"),
     ({"run": {"seed": True}}, r"\[run\]\.seed = True"),
     ({"compression": {"plate_speed_m_s": 1.0}}, r"\[compression\]\.plate_speed_m_s = 1: inertial number .* must be <= 0\.123 m/s"),
+    # mass scaling x100 slows the response like a 10x faster plate: the same guard refuses it
+    ({"numerics": {"density_scaling": 100.0}, "compression": {"plate_speed_m_s": 0.02}},
+     r"plate_speed_m_s = 0.02: inertial number .* with \[numerics\]\.density_scaling = 100; must be <= 0\.0123 m/s"),
+    ({"numerics": {"density_scaling": 0.5}}, r"\[numerics\]\.density_scaling = 0.5: must be a float in \[1, 10000\]"),
+    ({"numerics": {"contact_law": "hooke"}}, r"\[numerics\]\.contact_law = 'hooke': must be one of 'hertz/material', 'hertz/history'"),
+    ({"numerics": {"omp_threads": 0}}, r"\[numerics\]\.omp_threads = 0: must be a int in \[1, 256\]"),
+    ({"run": {"preset": "fastest"}}, r"\[run\]\.preset = 'fastest': must be one of '', 'fast'"),
 ])
 def test_bad_inputs_name_the_key(data, message):
     with pytest.raises(ConfigError, match=message) as exc:
@@ -56,3 +63,21 @@ def test_resolved_config_round_trips(root):
     cfg = load_config(root / "inputs" / "small.toml")
     again = config_from_dict(tomllib.loads(to_toml(cfg)))
     assert again.as_dict() == cfg.as_dict()
+
+
+def test_preset_fills_defaults_but_never_a_users_key():
+    from pycrush.config import PRESETS
+    fast = config_from_dict({"run": {"preset": "fast"}})
+    for section, values in PRESETS["fast"].items():
+        for key, value in values.items():
+            assert getattr(getattr(fast, section), key) == value
+    assert fast.as_dict() != config_from_dict({}).as_dict()
+    mine = config_from_dict({"run": {"preset": "fast"}, "numerics": {"contact_law": "hertz/material"}})
+    assert mine.numerics.contact_law == "hertz/material"
+    # the written config reloads to the same values (preset + explicit keys agree)
+    assert config_from_dict(tomllib.loads(to_toml(fast))).as_dict() == fast.as_dict()
+
+
+def test_simulation_density_is_scaled():
+    cfg = config_from_dict({"numerics": {"density_scaling": 4.0}, "compression": {"plate_speed_m_s": 0.001}})
+    assert cfg.simulation_density == 4.0 * cfg.material.density_kg_m3

@@ -41,3 +41,23 @@ def test_placement_does_not_overlap_and_stays_inside():
     assert np.all(c[:, 2] - r >= 0) and np.all(c[:, 2] + r <= 0.012)
     with pytest.raises(PackingError, match="does not fit"):
         place_in_cylinder(np.array([0.03]), 0.02, 0, 0.1, rng)
+
+
+def test_viscous_damping_restitutes_like_tsuji_at_the_reference_impact():
+    from pycrush.mechanics import _impact, hertz_history_coefficients, tsuji_alpha
+    alpha = tsuji_alpha(0.5)
+    # Tsuji's damping gives the same restitution at every impact speed (self-similar)
+    e = _impact(alpha, 0.25)
+    assert _impact(alpha, 0.25, peak=10.0) == pytest.approx(e, rel=1e-5)
+    c = hertz_history_coefficients(3e9, 0.3, 0.5, 2650.0, 3.75e-3, 1.4)
+    # Hertz stiffness of equal grains: K_n = 4/3 E* with E* = G / (1 - nu)
+    assert c["kn"] == pytest.approx(4 / 3 * 3e9 / 0.7, rel=1e-12)
+    assert c["kt"] == pytest.approx(4 * 3e9 / 1.7, rel=1e-12)
+    # back to dimensionless: beta = gamma_n a_ref tau reproduces Tsuji's restitution
+    k_n, r_star, m_star = c["kn"], 3.75e-3 / 4, 2650.0 * np.pi / 6 * 3.75e-3 ** 3 / 2
+    delta = (1.4 / (k_n * np.sqrt(r_star))) ** (2 / 3)
+    a = np.sqrt(r_star * delta)
+    beta = c["gamma_n"] * a * np.sqrt(m_star / (k_n * a))
+    assert _impact(beta, 0.5) == pytest.approx(e, abs=1e-4)
+    # viscous damping is speed dependent: a 10x deeper impact restitutes less
+    assert _impact(beta, 0.5, peak=10.0) < e - 0.05
