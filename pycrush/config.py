@@ -148,7 +148,8 @@ class NumericsSection:
                                                   "package; only hertz/history has /omp pair code)")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
                                         doc="stop the run when the kinetic energy exceeds this x the "
-                                            "work the plates did during compression (a blow-up)")
+                                            "energy available: plate work during compression + the "
+                                            "kinetic and elastic energy at its start (a blow-up)")
 
 
 @dataclass(frozen=True)
@@ -175,8 +176,8 @@ class BreakageSection:
                                      doc="d_limit / d_min of the initial specimen; smaller never break")
     adaptive_timestep: bool = _spec(True, doc="recompute the Rayleigh step after each breakage batch")
     ramp_energy_factor: float = _spec(1.0, lo=0.0, lo_open=True,
-                                      doc="warn when the kinetic energy at the end of a ramp exceeds "
-                                          "this x the work the plates do during one ramp")
+                                      doc="warn when the kinetic energy after a ramp exceeds this x "
+                                          "the energy fed in during it (plate work + growth work)")
     seed: int = _spec(1, lo=0, doc="seed of orientations and Weibull draws")
     verify_decisions: bool = _spec(False, doc="debug: at every check also assess all contacts "
                                               "gathered on every rank and stop if the distributed "

@@ -110,3 +110,13 @@ def hertz_history_coefficients(shear_modulus: float, poisson_ratio: float, resti
     gamma_n = beta / (a_ref * tau)
     return dict(kn=float(k_n), kt=float(k_t), gamma_n=float(gamma_n), gamma_t=float(gamma_n),
                 restitution_tsuji=float(e_tsuji))
+
+
+def hertz_elastic_energy(force, r_star, youngs_modulus: float, poisson_ratio: float) -> float:
+    """Elastic energy stored in Hertz contacts [J]: sum of 2/5 F delta, with the overlap
+    delta = (F / (4/3 E* sqrt(R*)))^(2/3) and E* = E / (2 (1 - nu^2)) (equal materials; a
+    flat wall of the same material has R* = R)."""
+    f = np.asarray(force, float)
+    e_star = youngs_modulus / (2.0 * (1.0 - poisson_ratio ** 2))
+    delta = (np.clip(f, 0.0, None) / (4.0 / 3.0 * e_star * np.sqrt(np.asarray(r_star, float)))) ** (2.0 / 3.0)
+    return float(np.sum(0.4 * f * delta))

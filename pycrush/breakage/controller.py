@@ -19,7 +19,7 @@ import numpy as np
 from ..config import Config
 from ..fragments import load_pattern, study_configuration
 from .criterion import Assessment, assess, effective_modulus
-from .replacement import confine_to_cylinder, plan_replacement, ramp_radius
+from .replacement import contract_fragments, fit_in_container, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
 EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
@@ -29,7 +29,7 @@ EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": 
                "fragments": "", "first_fragment_id": ""}
 CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "",
                "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J",
-               "fragments_moved_inside": ""}
+               "fragments_moved_inside": "fragments of parents contracted into the container"}
 
 
 class DecisionMismatch(RuntimeError):
@@ -50,6 +50,8 @@ class BreakageController:
         self.events: list[dict] = []
         self.checks: list[dict] = []
         self.growing: list[dict] = []     # batches: ids, r0, r1, start step, check row
+        self.ended: list[dict] = []       # batches whose ramp ended since the last check
+        self.growth_work = 0.0            # work done by fragment growth so far [J]
         self.steps_since_check = 0
         self.warnings: list[str] = []
 
@@ -110,22 +112,61 @@ class BreakageController:
             done = age >= self.b.ramp_steps
             session.set_per_atom(batch["ids"], radius=r,
                                  growing=np.zeros(len(r), np.int64) if done else None)
-            if done:
-                ke = session.kinetic_energy()
-                bound = self.b.ramp_energy_factor * self.ramp_work(test)
-                batch["check"]["ke_after_ramp"] = ke
-                batch["check"]["ke_bound"] = bound
-                if ke > bound:
-                    msg = (f"step {step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
-                           f"above {self.b.ramp_energy_factor:g} x the plate work of one ramp "
-                           f"({bound:.3g} J): the ramp may be too short "
-                           f"([breakage].ramp_steps = {self.b.ramp_steps})")
-                    self.warnings.append(msg)
-                    if test.is_root:
-                        print(f"\npycrush: warning: {msg}", file=sys.stderr)
-            else:
-                still.append(batch)
+            batch["r_set"] = r
+            (self.ended if done else still).append(batch)
         self.growing = still
+
+    def _growth_increment(self, ends: dict) -> np.ndarray:
+        """This rank's growth work per batch since the last check [J] (growing, then ended).
+
+        For every fragment: the radius gained since the last check times the sum of its normal
+        contact forces now. Forces rise as a fragment grows, so the end-of-interval force
+        over-estimates the work: a conservative energy budget. Only ends of particles this rank
+        owns count, so the sum over ranks counts every contact end once."""
+        batches = self.growing + self.ended
+        mine = ends["local"]
+        ids, force = ends["pid"][mine], ends["force"][mine]
+        work = np.zeros(len(batches))
+        for n, batch in enumerate(batches):
+            r_set = batch.get("r_set", batch["r0"])
+            dr = r_set - batch.get("r_done", batch["r0"])
+            batch["r_done"] = r_set
+            order = np.argsort(batch["ids"])
+            k = np.clip(np.searchsorted(batch["ids"][order], ids), 0, len(order) - 1)
+            hit = batch["ids"][order][k] == ids
+            f_sum = np.bincount(order[k[hit]], weights=force[hit], minlength=len(order))
+            work[n] = float(np.sum(dr * f_sum))
+        return work
+
+    def _book_growth(self, work: np.ndarray) -> None:
+        for batch, w in zip(self.growing + self.ended, work):
+            batch["work"] = batch.get("work", 0.0) + float(w)
+        self.growth_work += float(np.sum(work))
+
+    def _evaluate_ended_ramps(self, test) -> None:
+        """Kinetic energy after each ramp that ended since the last check, against the energy
+        fed in during that ramp: the plates' work over the ramp and the batch's growth work."""
+        if not self.ended:
+            return
+        session = test.session
+        ke = session.kinetic_energy()
+        for batch in self.ended:
+            # the specimen's kinetic energy is global: compare it with everything fed in during
+            # this ramp, by the plates and by every batch growing meanwhile
+            growth = self.growth_work - batch.get("growth_before", 0.0)
+            bound = self.b.ramp_energy_factor * (self.ramp_work(test) + growth)
+            batch["check"]["ke_after_ramp"] = ke
+            batch["check"]["ke_bound"] = bound
+            if ke > bound:
+                msg = (f"step {session.step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
+                       f"above {self.b.ramp_energy_factor:g} x the energy fed in during the ramp "
+                       f"(plate work {self.ramp_work(test):.3g} J + growth work "
+                       f"{growth:.3g} J): the ramp may be too short "
+                       f"([breakage].ramp_steps = {self.b.ramp_steps})")
+                self.warnings.append(msg)
+                if test.is_root:
+                    print(f"\npycrush: warning: {msg}", file=sys.stderr)
+        self.ended = []
 
     def ramp_work(self, test) -> float:
         """Work the plates do on the specimen during one ramp [J]: sigma_v A (2 v) T_ramp.
@@ -139,8 +180,9 @@ class BreakageController:
                      * self.b.ramp_steps * test.dt)
 
     # ------------------------------------------------------------- check
-    def assess_local(self, session) -> Assessment:
-        ends = session.local_contact_ends()
+    def assess_local(self, session, ends: dict | None = None) -> Assessment:
+        if ends is None:
+            ends = session.local_contact_ends()
         return assess(ends["pid"], ends["other"], ends["force"], ends["r_particle"],
                       ends["r_other"], ends["strength"], ends["growing"], e_star=self.e_star,
                       cylinder_radius=self.cfg.specimen.radius, d_limit=self.d_limit,
@@ -164,12 +206,15 @@ class BreakageController:
                       d_limit=self.d_limit, area_radius=self.b.area_radius)
 
     def _candidates(self, session) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-        a = self.assess_local(session)
+        ends = session.local_contact_ends()
+        a = self.assess_local(session, ends)
         br = a.breaking
         local = (a.id[br], a.ratio[br], a.force[br], a.force_limit[br], a.other[br])
         ratio_max = float(a.ratio[a.eligible].max()) if a.eligible.any() else 0.0
-        parts = session.allgather((local, ratio_max))
+        work = self._growth_increment(ends)
+        parts = session.allgather((local, ratio_max, work))
         ratio_max = max(p[1] for p in parts)
+        self._book_growth(np.sum([p[2] for p in parts], axis=0))
         cat = [np.concatenate([p[0][k] for p in parts]) for k in range(5)]
         ids, ratio, force, flim, other = cat
         if len(ids) == 0:
@@ -196,17 +241,21 @@ class BreakageController:
                    ke_bound=np.nan, fragments_moved_inside=0)
         self.checks.append(row)
         self.last_ratio_max = ratio_max
+        self._evaluate_ended_ramps(test)
         if len(ids) == 0:
             return 0
         row["ke_before"] = session.kinetic_energy()
+        # the state at breakage, before the replacement changes the forces
+        disp = test.displacement()
+        stress = float(np.mean(test.plate_stresses()))
         parents = session.particles_by_id(ids)   # sorted by id, like ids
         plan = plan_replacement(self.fragments, parents.id, parents.position, parents.radius,
                                 parents.mass, parents.velocity, parents.omega,
                                 parents.generation, self.next_id, self.rng)
         self.next_id += len(plan.ids)
-        plan.position, moved = confine_to_cylinder(plan.position, plan.radius_start,
-                                                   self.cfg.specimen.radius,
-                                                   test.plate_z("bottom"), test.plate_z("top"))
+        centre, k = fit_in_container(parents.position, parents.radius, self.cfg.specimen.radius,
+                                     test.plate_z("bottom"), test.plate_z("top"))
+        moved = contract_fragments(plan, parents.position, centre, k)
         row["fragments_moved_inside"] = int(moved.sum())
         session.delete_particles(parents.id)
         session.create_particles(plan.ids, plan.position, plan.radius_start, plan.mass,
@@ -216,10 +265,9 @@ class BreakageController:
         session.set_per_atom(plan.ids, omega=plan.omega)
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
         self.growing.append(dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
-                                 start=session.step, check=row))
+                                 start=session.step, check=row, work=0.0,
+                                 growth_before=self.growth_work))
         m = self.fragments.count
-        disp = test.displacement()
-        stress = float(np.mean(test.plate_stresses()))
         for k, pid in enumerate(parents.id):
             self.events.append(dict(
                 step=session.step, time=session.time, displacement=disp, stress_vertical=stress,
@@ -236,10 +284,22 @@ class BreakageController:
         return dict(rng=self.rng.bit_generator.state, next_id=self.next_id, mass_min=self.mass_min,
                     mass_total0=self.mass_total0, radius_min0=self.radius_min0,
                     steps_since_check=self.steps_since_check, events=self.events,
-                    checks=self.checks, warnings=self.warnings,
-                    growing=[dict(ids=b["ids"].tolist(), r0=b["r0"].tolist(), r1=b["r1"].tolist(),
-                                  start=b["start"], check=self.checks.index(b["check"]))
-                             for b in self.growing])
+                    checks=self.checks, warnings=self.warnings, growth_work=self.growth_work,
+                    growing=[self._batch_state(b) for b in self.growing],
+                    ended=[self._batch_state(b) for b in self.ended])
+
+    def _batch_state(self, b: dict) -> dict:
+        return dict(ids=b["ids"].tolist(), r0=b["r0"].tolist(), r1=b["r1"].tolist(),
+                    r_set=np.asarray(b.get("r_set", b["r0"])).tolist(),
+                    r_done=np.asarray(b.get("r_done", b["r0"])).tolist(), work=b.get("work", 0.0),
+                    growth_before=b.get("growth_before", 0.0),
+                    start=b["start"], check=self.checks.index(b["check"]))
+
+    def _batch_from_state(self, b: dict) -> dict:
+        return dict(ids=np.array(b["ids"], np.int64), r0=np.array(b["r0"]), r1=np.array(b["r1"]),
+                    r_set=np.array(b["r_set"]), r_done=np.array(b["r_done"]), work=b["work"],
+                    growth_before=b["growth_before"],
+                    start=b["start"], check=self.checks[b["check"]])
 
     def set_state(self, st: dict) -> None:
         self.rng.bit_generator.state = st["rng"]
@@ -249,9 +309,9 @@ class BreakageController:
         self.events = [dict(e) for e in st["events"]]
         self.checks = [dict(c) for c in st["checks"]]
         self.warnings = list(st["warnings"])
-        self.growing = [dict(ids=np.array(b["ids"], np.int64), r0=np.array(b["r0"]),
-                             r1=np.array(b["r1"]), start=b["start"], check=self.checks[b["check"]])
-                        for b in st["growing"]]
+        self.growth_work = st["growth_work"]
+        self.growing = [self._batch_from_state(b) for b in st["growing"]]
+        self.ended = [self._batch_from_state(b) for b in st["ended"]]
 
     # ------------------------------------------------------------- output
     def tables(self) -> dict[str, dict[str, np.ndarray]]:

@@ -380,7 +380,7 @@ class LammpsSession:
         a wall contact one. Partners may be ghost atoms, whose radius, strength and growing
         flag LAMMPS keeps on this rank (fix pc_state has 'ghost yes').
         Keys: pid, other (id or wall code), force [N], r_particle, r_other [m], strength [Pa],
-        growing.
+        growing, local (pid is owned by this rank, not a ghost: sum over ranks with it).
         """
         self._ensure_setup()
         nlocal = self._nlocal()
@@ -402,7 +402,8 @@ class LammpsSession:
             k2 = self._lookup(order, ids_all, pids[:, 1])
             for a, b, ka, kb in ((pids[:, 0], pids[:, 1], k1, k2), (pids[:, 1], pids[:, 0], k2, k1)):
                 parts.append(dict(pid=a, other=b, force=fn, r_particle=radius[ka],
-                                  r_other=radius[kb], strength=strength[ka], growing=growing[ka]))
+                                  r_other=radius[kb], strength=strength[ka], growing=growing[ka],
+                                  local=(ka >= 0) & (ka < nlocal)))
         x = per_atom("x").reshape(-1, 3) if nall else np.zeros((0, 3))
         for wall, fix_id in self._walls.items():
             w = self._local_wall(fix_id)
@@ -416,10 +417,11 @@ class LammpsSession:
             parts.append(dict(pid=pid[keep], other=np.full(keep.sum(), WALL_CODES[wall], np.int64),
                               force=fn[keep], r_particle=radius[k][keep],
                               r_other=np.zeros(keep.sum()), strength=strength[k][keep],
-                              growing=growing[k][keep]))
-        keys = ("pid", "other", "force", "r_particle", "r_other", "strength", "growing")
+                              growing=growing[k][keep], local=np.ones(keep.sum(), bool)))
+        keys = ("pid", "other", "force", "r_particle", "r_other", "strength", "growing", "local")
+        kinds = dict(pid=np.int64, other=np.int64, growing=np.int64, local=bool)
         if not parts:
-            return {k: np.zeros(0, np.int64 if k in ("pid", "other", "growing") else float) for k in keys}
+            return {k: np.zeros(0, kinds.get(k, float)) for k in keys}
         return {k: np.concatenate([p[k] for p in parts]) for k in keys}
 
     # ---------------------------------------------------------------- changing atoms
@@ -448,8 +450,11 @@ class LammpsSession:
                           strength=strength, growing=growing)
 
     def set_per_atom(self, ids: np.ndarray, radius=None, mass=None, generation=None,
-                     parent=None, strength=None, growing=None, omega=None) -> None:
-        """Set per-atom values of the particles ``ids`` (those owned by this rank)."""
+                     parent=None, strength=None, growing=None, omega=None, velocity=None,
+                     position=None) -> None:
+        """Set per-atom values of the particles ``ids`` (those owned by this rank).
+
+        A position moved across a sub-domain boundary is migrated at the next run's setup."""
         ids = np.asarray(ids, np.int64)
         nlocal = self._nlocal()
         local_ids = self._atom("id", nlocal, dtype=np.int64)
@@ -464,9 +469,10 @@ class LammpsSession:
             if len(li):
                 arr = self.lmp.numpy.extract_atom(name)
                 arr[li] = values
-        if omega is not None and len(li):
-            arr = self.lmp.numpy.extract_atom("omega")
-            arr[li] = np.asarray(omega, float).reshape(len(ids), 3)[mine]
+        for name, values in (("omega", omega), ("v", velocity), ("x", position)):
+            if values is not None and len(li):
+                arr = self.lmp.numpy.extract_atom(name)
+                arr[li] = np.asarray(values, float).reshape(len(ids), 3)[mine]
         self._dirty = True
 
     def delete_particles(self, ids: Iterable[int]) -> None:

@@ -26,8 +26,8 @@ from ..config import Config, to_toml
 from ..io.atomic import write_text
 from ..io.contacts import write_contacts
 from ..io.store import write_results
-from ..mechanics import (cylinder_volume, hertz_history_coefficients, rayleigh_timestep,
-                         sphere_volume, void_ratio)
+from ..mechanics import (cylinder_volume, hertz_elastic_energy, hertz_history_coefficients,
+                         rayleigh_timestep, sphere_volume, void_ratio)
 from ..progress import Progress
 from ..state import WALL_SIDE, ContactTable, ParticleState
 from ..templates import render
@@ -307,7 +307,8 @@ class OedometerTest:
                      mass_initial=self.mass_initial, atom_steps=self.atom_steps,
                      simulation_density=self.cfg.simulation_density,
                      energy=[getattr(self, "plate_work", 0.0), getattr(self, "_last_disp", 0.0),
-                             getattr(self, "_last_force", 0.0), getattr(self, "_ke0", 0.0)],
+                             getattr(self, "_last_force", 0.0), getattr(self, "_ke0", 0.0),
+                             getattr(self, "_u0", 0.0)],
                      compress_elapsed=self._compress_elapsed(),
                      plates={v: session.variable(v) for v in self.PLATE_VARIABLES},
                      breakage=self.breakage.get_state() if (self.breakage is not None and
@@ -348,7 +349,7 @@ class OedometerTest:
             self.snapshots = [dict(r) for r in state["snapshots"]]
             self.events_total = state["events_total"]
             self.atom_steps = state["atom_steps"]
-            self.plate_work, self._last_disp, self._last_force, self._ke0 = state["energy"]
+            self.plate_work, self._last_disp, self._last_force, self._ke0, self._u0 = state["energy"]
             self._elapsed_before = state["compress_elapsed"]
             if self.breakage is not None:
                 self.breakage.set_state(state["breakage"])
@@ -518,6 +519,7 @@ class OedometerTest:
             self.plate_work, self._last_disp = 0.0, 0.0
             self._last_force = float(np.mean(self.plate_stresses())) * self.area
             self._ke0 = session.kinetic_energy()
+            self._u0 = self.elastic_energy()
             self.take_snapshot()
             self.checkpoint("compress", next_target=0)
             start = 0
@@ -569,31 +571,71 @@ class OedometerTest:
             return self._rmin_cache
         return self.breakage.radius_min(self)
 
-    def _check_energy(self, sb: float, st: float) -> None:
-        """Kinetic energy cannot exceed the work fed in: if it does, the integration blew up.
+    def elastic_energy(self) -> float:
+        """Elastic energy stored in all contacts now [J] (Hertz: 2/5 F delta per contact)."""
+        p = self.session.particles()
+        c = self.session.contacts(p)
+        r1 = p.radius[np.searchsorted(p.id, c.id1)]
+        pair = c.id2 >= 0
+        r2 = np.where(pair, p.radius[np.searchsorted(p.id, np.where(pair, c.id2, p.id[0]))], 1.0)
+        r_star = np.where(pair, r1 * r2 / (r1 + r2), r1)
+        m = self.cfg.material
+        return hertz_elastic_energy(c.normal_force, r_star, m.youngs_modulus, m.poisson_ratio)
 
-        The plate work is accumulated with the trapezoidal rule between checks, from the
-        start of compression; the stored elastic energy at that time is not counted, so the
-        kinetic energy of the consolidated state is allowed on top.
+    def _check_energy(self, sb: float, st: float) -> None:
+        """Kinetic energy cannot exceed the energy available: if it does, the integration
+        blew up.
+
+        Available = the plate work since the start of compression (trapezoidal rule between
+        checks) + the work of fragment growth (pycrush.breakage) + the kinetic and the elastic
+        (contact) energy at that start: breaking grains release stored energy (at 20 MPa it
+        exceeded the plate work since), and growing fragments push their neighbours (when most
+        grains of a specimen break at once at 100 kPa, that dominates everything else).
         """
         d = self.displacement()
         f = 0.5 * (sb + st) * self.area
         self.plate_work += 0.5 * (f + self._last_force) * (d - self._last_disp)
         self._last_force, self._last_disp = f, d
         ke = self.session.kinetic_energy()
-        limit = self.cfg.numerics.kinetic_energy_limit * (self.plate_work + self._ke0)
+        growth = getattr(self.breakage, "growth_work", 0.0)
+        limit = self.cfg.numerics.kinetic_energy_limit * (self.plate_work + growth + self._ke0 +
+                                                          self._u0)
         if ke > limit:
             raise RunFailed(f"compress: kinetic energy {ke:.3g} J exceeds "
-                            f"{self.cfg.numerics.kinetic_energy_limit:g} x the work done by the "
-                            f"plates plus the initial kinetic energy ({limit:.3g} J): numerical blow-up at displacement "
+                            f"{self.cfg.numerics.kinetic_energy_limit:g} x the energy available "
+                            f"({limit:.3g} J: plate work {self.plate_work:.3g} J, fragment growth "
+                            f"work {growth:.3g} J, kinetic and elastic energy at the start of "
+                            f"compression {self._ke0 + self._u0:.3g} J): numerical blow-up at displacement "
                             f"{d * 1e3:.4f} mm; reduce [numerics].timestep_safety, the plate speed, or "
                             f"lengthen [breakage].ramp_steps")
+
+    def _check_contained(self, particles: ParticleState) -> None:
+        """Every centre inside the container: a region wall pushes only what is inside it, so a
+        grain that got past a wall would fly off unseen until it left the box."""
+        x = particles.position
+        if not np.all(np.isfinite(x)):
+            bad = particles.id[~np.all(np.isfinite(x), axis=1)]
+            raise RunFailed(f"compress: particle {int(bad[0])} has a NaN or infinite position "
+                            f"({len(bad)} particles) at step {self.session.step}: numerical "
+                            f"blow-up; reduce [numerics].timestep_safety or the plate speed")
+        rho = np.hypot(x[:, 0], x[:, 1])
+        zb, zt = self.plate_z("bottom"), self.plate_z("top")
+        out = (rho > self.cfg.specimen.radius) | (x[:, 2] < zb) | (x[:, 2] > zt)
+        if out.any():
+            k = int(np.argmax(out))
+            raise RunFailed(
+                f"compress: particle {int(particles.id[k])} escaped the container at step "
+                f"{self.session.step} (centre at r = {rho[k] * 1e3:.3f} mm, z = {x[k, 2] * 1e3:.3f} "
+                f"mm; cylinder radius {self.cfg.specimen.radius * 1e3:g} mm, plates at "
+                f"{zb * 1e3:.3f} and {zt * 1e3:.3f} mm; {int(out.sum())} outside): reduce "
+                f"[numerics].timestep_safety or the plate speed")
 
     def _progress_line(self) -> None:
         c = self.cfg.compression
         sb, st = self.plate_stresses()
         self._check_finite("compress", sb, st)
         self._check_energy(sb, st)
+        self._check_contained(self.session.particles())
         d = self.displacement()
         self.prog.update(d / c.displacement,
                          strain=f"{100 * d / (self.z_top0 - self.z_bottom0):.2f}%",
@@ -610,6 +652,7 @@ class OedometerTest:
         h = self.height()
         ke = session.kinetic_energy()
         self._check_finite("compress", sb, st, ke)
+        self._check_contained(particles)
         h0 = self.z_top0 - self.z_bottom0
         row = dict(index=index, step=session.step, time=session.time,
                    displacement=self.displacement(), strain=self.displacement() / h0, height=h,

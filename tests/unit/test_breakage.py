@@ -102,18 +102,36 @@ def test_ramp_is_linear_and_stops_at_final():
     assert ramp_radius(1.0, 1.4, [0, 50, 100, 200], 100) == pytest.approx([1.0, 1.2, 1.4, 1.4])
 
 
-def test_fragments_beyond_a_wall_are_moved_inside():
-    from pycrush.breakage.replacement import confine_to_cylinder
-    # a parent of radius 1 mm pressed 0.1 mm into the side wall (R 10 mm) and the bottom plate
+def test_fragments_of_a_parent_in_a_wall_are_contracted_inside():
+    from pycrush.breakage.replacement import contract_fragments, fit_in_container
+    # parents of radius 1 mm: pressed 0.1 mm into the side wall (R 10 mm) and the bottom
+    # plate; squeezed 0.15 mm by both plates (gap 1.7 mm); free
     cfg = study_configuration(45)
     rng = np.random.default_rng(0)
-    centre = np.array([[8.9e-3 * np.cos(0.3), 8.9e-3 * np.sin(0.3), 0.9e-3]])
-    plan = plan_replacement(cfg, [1], centre, [1e-3], [1e-5], np.zeros((1, 3)), np.zeros((1, 3)),
-                            [0], 100, rng)
-    pos, r = plan.position, plan.radius_start
-    x, moved = confine_to_cylinder(pos, r, 10e-3, 0.0, 20e-3)
+    centres = np.array([[8.9e-3 * np.cos(0.3), 8.9e-3 * np.sin(0.3), 0.9e-3],
+                        [0.0, 0.0, 0.85e-3 + 0.0], [3e-3, 0.0, 5e-3]])
+    z_top = 1.7e-3
+    z_top_free = 20e-3
+    plan = plan_replacement(cfg, [1, 2, 3], centres, [1e-3] * 3, [1e-5] * 3, np.zeros((3, 3)),
+                            np.zeros((3, 3)), [0, 0, 0], 100, rng)
+    before = plan.position.copy(), plan.radius_start.copy()
+    # parent 2 between plates 0 and 1.7 mm; the others only see the bottom plate
+    new, k = fit_in_container(centres, [1e-3] * 3, 10e-3, 0.0, np.array([z_top_free, z_top, z_top_free]))
+    assert k[2] == 1.0 and np.array_equal(new[2], centres[2])
+    assert k[0] < 1.0 and k[1] == pytest.approx(0.85)
+    moved = contract_fragments(plan, centres, new, k)
+    x, r = plan.position, plan.radius_start
+    z_tops = np.where(plan.parent_of == 2, z_top, z_top_free)
     assert np.all(np.hypot(x[:, 0], x[:, 1]) + r <= 10e-3 * (1 + 1e-12))
-    assert np.all(x[:, 2] - r >= -1e-15)
-    assert np.array_equal(x[~moved], pos[~moved])
-    before_out = (np.hypot(pos[:, 0], pos[:, 1]) + r > 10e-3) | (pos[:, 2] - r < 0)
-    assert np.array_equal(moved, before_out) and moved.any()
+    assert np.all(x[:, 2] - r >= -1e-15) and np.all(x[:, 2] + r <= z_tops + 1e-15)
+    # a contraction keeps the fragments of a parent clear of each other and inside the parent
+    for pid, c in zip((1, 2, 3), centres):
+        sel = plan.parent_of == pid
+        xs, rs = x[sel], r[sel]
+        d = np.linalg.norm(xs[:, None] - xs[None], axis=2) + np.eye(len(rs))
+        assert np.all(d >= (rs[:, None] + rs[None]) * (1 - 1e-9))
+        assert np.all(np.linalg.norm(xs - c, axis=1) + rs <= 1e-3 * (1 + 1e-9))
+    assert np.array_equal(moved, plan.parent_of != 3)
+    assert np.array_equal(x[plan.parent_of == 3], before[0][plan.parent_of == 3])
+    # final radii (and so masses) are unchanged
+    assert np.allclose(plan.radius_final, before[1] * cfg.expansion_factor)
