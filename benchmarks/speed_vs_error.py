@@ -55,6 +55,21 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     "hertz_history": ("gran/hertz/history contact law", {"numerics": {"contact_law": "hertz/history"}}),
     "omp_2": ("2 OpenMP threads", {"numerics": {"omp_threads": 2}}),
     "skin_0.3": ("neighbour skin 0.3 d_min", {"numerics": {"neighbor_skin_fraction": 0.3}}),
+    # ramp_steps and check_interval count steps: a knob that lengthens the step or speeds the
+    # plates by f makes every ramp f x longer in strain; these keep the ramp's strain instead
+    "plate_x3.5_ramp": ("plate speed x3.5, ramp 4000/3.5 = 1150 steps",
+                        {"compression": {"plate_speed_m_s": "x3.5"}, "breakage": {"ramp_steps": 1150}}),
+    "mass_x10_ramp": ("density scaling x10, ramp 4000/sqrt(10) = 1260 steps",
+                      {"numerics": {"density_scaling": 10.0}, "breakage": {"ramp_steps": 1260}}),
+    "dt_0.5_ramp": ("time-step safety 0.5, ramp 4000/2.5 = 1600 steps",
+                    {"numerics": {"timestep_safety": 0.5}, "breakage": {"ramp_steps": 1600}}),
+    "combo_5x": ("hertz/history, safety 0.5, mass x4, ramp 800",
+                 {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
+                               "density_scaling": 4.0}, "breakage": {"ramp_steps": 800}}),
+    "combo_10x": ("hertz/history, safety 0.5, mass x4, plate x2, ramp 400",
+                  {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
+                                "density_scaling": 4.0}, "compression": {"plate_speed_m_s": "x2"},
+                   "breakage": {"ramp_steps": 400}}),
     "preset_fast": ("[run].preset = 'fast'", {"run": {"preset": "fast"}}),
 }
 
