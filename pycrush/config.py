@@ -174,6 +174,9 @@ class BreakageSection:
                                  "load, the default) or R* of each contact")
     comminution_limit: float = _spec(0.25, lo=0.0, hi=1.0,
                                      doc="d_limit / d_min of the initial specimen; smaller never break")
+    prescreen: bool = _spec(True, doc="while no fragment grows, end a check after one LAMMPS-side "
+                                      "maximum of the contact forces when it is below every "
+                                      "particle's F_lim (the same decisions, less extraction)")
     adaptive_timestep: bool = _spec(True, doc="recompute the Rayleigh step after each breakage batch")
     ramp_energy_factor: float = _spec(1.0, lo=0.0, lo_open=True,
                                       doc="warn when the kinetic energy after a ramp exceeds this x "

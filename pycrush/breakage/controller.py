@@ -12,13 +12,11 @@ delete/create commands with the same explicit ids.
 """
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
 from ..config import Config
 from ..fragments import load_pattern, study_configuration
-from .criterion import Assessment, assess, effective_modulus
+from .criterion import Assessment, assess, effective_modulus, limit_force
 from .replacement import contract_fragments, fit_in_container, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
@@ -29,7 +27,8 @@ EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": 
                "fragments": "", "first_fragment_id": ""}
 CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "",
                "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J",
-               "fragments_moved_inside": "fragments of parents contracted into the container"}
+               "fragments_moved_inside": "fragments of parents contracted into the container",
+               "screened": "1: the pre-screen ended the check (ratio_max is then an upper bound)"}
 
 
 class DecisionMismatch(RuntimeError):
@@ -114,6 +113,8 @@ class BreakageController:
                                  growing=np.zeros(len(r), np.int64) if done else None)
             batch["r_set"] = r
             (self.ended if done else still).append(batch)
+            if done:
+                self._floor = None     # the batch may break from now on
         self.growing = still
 
     def _growth_increment(self, ends: dict) -> np.ndarray:
@@ -164,8 +165,7 @@ class BreakageController:
                        f"{growth:.3g} J): the ramp may be too short "
                        f"([breakage].ramp_steps = {self.b.ramp_steps})")
                 self.warnings.append(msg)
-                if test.is_root:
-                    print(f"\npycrush: warning: {msg}", file=sys.stderr)
+                test.warn(msg)
         self.ended = []
 
     def ramp_work(self, test) -> float:
@@ -225,8 +225,41 @@ class BreakageController:
         sel = order[last]
         return ids[sel], ratio[sel], force[sel], flim[sel], other[sel], ratio_max
 
+    def _limit_floor(self, session) -> float:
+        """A lower bound of F_lim over every particle that may break [N] (cached until the
+        particles change): no contact force below it can break anything."""
+        if getattr(self, "_floor", None) is None:
+            p = session.particles()
+            ok = (p.growing == 0) & (2 * p.radius >= self.d_limit) & (p.strength > 0)
+            if not ok.any():
+                self._floor = np.inf
+            else:
+                # R* of any contact of a particle is >= R (plates, side wall) or, seen by the
+                # 'contact' convention, >= R r_min / (R + r_min) with the smallest partner
+                r = p.radius[ok]
+                if self.b.area_radius == "contact":
+                    r = r * p.radius.min() / (r + p.radius.min())
+                self._floor = float(np.min(limit_force(p.strength[ok], r, self.e_star)))
+        return self._floor
+
+    def _screened_out(self, test) -> float | None:
+        """The pre-screen: with no fragment growing, one LAMMPS-side maximum of the contact
+        forces decides whether any contact can break; below the floor the check ends there
+        (returns the bound max F / floor >= the largest F / F_lim; None: do the full check)."""
+        if not self.b.prescreen or self.growing or self.ended or self.b.verify_decisions:
+            return None
+        bound = test.session.max_contact_force() / self._limit_floor(test.session)
+        return bound if bound < 1.0 else None
+
     def _check(self, test) -> int:
         session = test.session
+        screened = self._screened_out(test)
+        if screened is not None:
+            self.checks.append(dict(check_step=session.step, check_time=session.time, broken=0,
+                                    ratio_max=screened, ke_before=np.nan, ke_after_ramp=np.nan,
+                                    ke_bound=np.nan, fragments_moved_inside=0, screened=1))
+            self.screened_checks = getattr(self, "screened_checks", 0) + 1
+            return 0
         ids, ratio, force, flim, other, ratio_max = self._candidates(session)
         if self.b.verify_decisions:
             g = self.assess_global(session)
@@ -238,7 +271,7 @@ class BreakageController:
             self.verified_checks = getattr(self, "verified_checks", 0) + 1
         row = dict(check_step=session.step, check_time=session.time, broken=len(ids),
                    ratio_max=ratio_max, ke_before=np.nan, ke_after_ramp=np.nan,
-                   ke_bound=np.nan, fragments_moved_inside=0)
+                   ke_bound=np.nan, fragments_moved_inside=0, screened=0)
         self.checks.append(row)
         self.last_ratio_max = ratio_max
         self._evaluate_ended_ramps(test)
@@ -264,6 +297,7 @@ class BreakageController:
                                  growing=np.ones(len(plan.ids), np.int64))
         session.set_per_atom(plan.ids, omega=plan.omega)
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
+        self._floor = None
         self.growing.append(dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
                                  start=session.step, check=row, work=0.0,
                                  growth_before=self.growth_work))

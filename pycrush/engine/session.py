@@ -33,6 +33,10 @@ class LostAtomsError(EngineError):
     """A particle left the simulation box (escaped the walls)."""
 
 
+class NonFiniteError(EngineError):
+    """LAMMPS found NaN or infinite coordinates (the integration blew up)."""
+
+
 _MPI_ENV = ("PMI_RANK", "PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "MPI_LOCALNRANKS", "HYDI_CONTROL_FD")
 
 
@@ -139,10 +143,25 @@ class LammpsSession:
         try:
             self.lmp.command(cmd)
         except Exception as exc:  # LAMMPS raises a bare Exception carrying its message
-            msg = str(exc).strip()
+            # one line: LAMMPS appends a "For more information see ..." line
+            lines = [x.strip() for x in str(exc).strip().splitlines() if x.strip()]
+            msg = "; ".join(x for x in lines if not x.startswith("For more information")) or "error"
             if "Lost atoms" in msg or "lost atoms" in msg:
-                raise LostAtomsError(f"a particle escaped the walls: {msg}") from None
+                raise LostAtomsError(
+                    f"a particle escaped the container and left the simulation box at step "
+                    f"{self.step} (LAMMPS: {msg}): numerical blow-up or a too fast loading; "
+                    f"reduce [numerics].timestep_safety or the plate speed") from None
+            if "Non-numeric" in msg:
+                raise NonFiniteError(
+                    f"NaN or infinite atom coordinates at step {self.step} (LAMMPS: {msg}): "
+                    f"numerical blow-up; reduce [numerics].timestep_safety or the plate speed"
+                ) from None
             raise EngineError(f"LAMMPS: {msg} (command: {cmd.strip()[:200]})") from None
+
+    def log_note(self, text: str) -> None:
+        """A line in log.lammps (LAMMPS 'print'), e.g. a pycrush warning next to the thermo output."""
+        safe = text.replace('"', "'").replace("$", "").replace("\n", " ")
+        self.command(f'print "{safe}" screen no')
 
     def commands(self, text: str) -> None:
         """Send a multi-line input text; comments and blank lines only go to the input file."""
@@ -216,6 +235,14 @@ class LammpsSession:
                 "compute pc_erot all erotate/sphere"]
         cmds += [f"compute pc_fz_{w} all reduce sum f_{self._walls[w]}[4]"
                  for w in ("top", "bottom") if w in self._walls]
+        # the largest contact force, reduced inside LAMMPS (the breakage pre-screen):
+        # pair normal forces, and the magnitude of each wall's force on a particle
+        cmds.append("compute pc_fmax_pair all reduce max c_pc_pair[1] inputs local")
+        for w, fix in self._walls.items():
+            cmds.append(f"variable pc_fn_{w} atom sqrt(f_{fix}[2]^2+f_{fix}[3]^2+f_{fix}[4]^2)")
+        if self._walls:
+            cmds.append("compute pc_fmax_wall all reduce max " +
+                        " ".join(f"v_pc_fn_{w}" for w in self._walls))
         for c in cmds:
             self.command(c)
         self._computes_defined = True
@@ -237,6 +264,18 @@ class LammpsSession:
     def kinetic_energy(self) -> float:
         """Translational + rotational kinetic energy of all particles [J]."""
         return self._global_scalar("pc_ke") + self._global_scalar("pc_erot")
+
+    def max_contact_force(self) -> float:
+        """Largest normal force of any contact, particle or wall [N] (a global LAMMPS reduction:
+        one number crosses into Python, not the contact table). Wall forces are the magnitude
+        of the wall's force vector, an upper bound of its normal part (equal on smooth walls)."""
+        self._ensure_setup()
+        lm = self._lm
+        f = self._global_scalar("pc_fmax_pair") if self.natoms else 0.0
+        if self._walls:
+            v = self.lmp.numpy.extract_compute("pc_fmax_wall", lm.LMP_STYLE_GLOBAL, lm.LMP_TYPE_VECTOR)
+            f = max(f, float(np.max(v)))
+        return float(f)
 
     def plate_forces(self) -> tuple[float, float]:
         """Compressive vertical force on (bottom, top) plate [N], from the last step."""

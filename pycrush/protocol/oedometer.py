@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,6 +119,7 @@ class OedometerTest:
         self.breakage = breakage
         self.session = None
         self.stage_reports: dict[str, dict] = {}
+        self.warnings: list[str] = []
         self.snapshots: list[dict] = []
         self.events_total = 0
         self.rng = np.random.default_rng(cfg.run.seed)
@@ -235,6 +237,13 @@ class OedometerTest:
         if self.dt is None or abs(dt - self.dt) > 1e-12 * dt:
             self.session.set_timestep(dt)
             self.dt = dt
+
+    def warn(self, message: str) -> None:
+        """A warning: on stderr, in log.lammps and in summary.json (the run goes on)."""
+        self.warnings.append(message)
+        if self.is_root:
+            print(f"\npycrush: warning: {message}", file=sys.stderr)
+        self.session.log_note(f"pycrush warning: {message}")
 
     def _check_finite(self, stage: str, *values: float) -> None:
         if not all(math.isfinite(v) for v in values):
@@ -600,7 +609,7 @@ class OedometerTest:
         growth = getattr(self.breakage, "growth_work", 0.0)
         limit = self.cfg.numerics.kinetic_energy_limit * (self.plate_work + growth + self._ke0 +
                                                           self._u0)
-        if ke > limit:
+        if not ke <= limit:      # NaN too
             raise RunFailed(f"compress: kinetic energy {ke:.3g} J exceeds "
                             f"{self.cfg.numerics.kinetic_energy_limit:g} x the energy available "
                             f"({limit:.3g} J: plate work {self.plate_work:.3g} J, fragment growth "
@@ -692,4 +701,6 @@ class OedometerTest:
     def summary(self) -> dict:
         return dict(name=self.cfg.run.name, run_dir=str(self.run_dir), stages=self.stage_reports,
                     snapshots=len(self.snapshots), events=self.events_total,
+                    warnings=list(getattr(self.breakage, "warnings", [])) if self.breakage is not None
+                    else self.warnings,
                     wall_time=wallclock.monotonic() - self.t_start)

@@ -108,3 +108,27 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, breakage_run):
     before = (comp["step"] < first) & (one["step"] < first)
     assert before.sum() >= 2
     assert np.allclose(comp["stress_vertical"][before], one["stress_vertical"][before], rtol=0.10)
+
+
+def test_prescreen_makes_the_same_decisions(breakage_run, tmp_path):
+    """The pre-screen ends a check early only when no contact can break: the run with full
+    checks everywhere follows exactly the same path (same events, same final state)."""
+    import dataclasses
+    from pycrush.io.store import read_table
+    from pycrush.protocol.oedometer import OedometerTest
+    cfg = breakage_run["cfg"]
+    full = dataclasses.replace(cfg, breakage=dataclasses.replace(cfg.breakage, prescreen=False))
+    OedometerTest(full, tmp_path, progress=False).run()
+    screened = breakage_run["checks"]["screened"]
+    assert screened.sum() > 0.3 * len(screened)          # most checks before the onset
+    ev_full = read_table(tmp_path / "results.h5", "events")
+    for key in ("step", "parent_id", "force", "other_id"):
+        np.testing.assert_array_equal(ev_full[key], breakage_run["events"][key])
+    comp_full = read_table(tmp_path / "results.h5", "compression")
+    np.testing.assert_array_equal(comp_full["stress_vertical"], breakage_run["comp"]["stress_vertical"])
+    # where a check was screened, the full check found nothing either, and its true ratio is
+    # below the screen's upper bound
+    full_checks = read_table(tmp_path / "results.h5", "checks")
+    s = screened == 1
+    assert np.all(full_checks["broken"][s] == 0)
+    assert np.all(full_checks["ratio_max"][s] <= breakage_run["checks"]["ratio_max"][s] * (1 + 1e-12))

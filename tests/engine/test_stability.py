@@ -207,3 +207,105 @@ def test_adaptive_time_step_keeps_small_fragments_stable(tmp_path):
     assert "escaped" in status or "blow-up" in status or test.breakage.warnings, status
     assert (test.run_dir / "results.h5").is_file() and (test.run_dir / "checkpoint.json").is_file()
     assert read_table(test.run_dir / "results.h5", "compression")["index"].size >= 1
+
+
+@pytest.mark.parametrize("configuration", [4, 45])
+def test_largest_and_smallest_expansion_are_stable_at_the_default_ramp(specimen_100kpa, tmp_path,
+                                                                       configuration):
+    """Hard case 5a: 4 fragments grow by s = 1.40, 45 by s = 1.157; at the default ramp
+    (4000 steps) every ramp ends with kinetic energy below the energy fed in during it
+    (measured: at most 0.14 of it for 4 fragments, 0.03 for 45)."""
+    run = _compress(specimen_100kpa, tmp_path, breakage={"configuration": configuration},
+                    compression={"displacement_mm": 0.75, "snapshot_interval_mm": 0.75})
+    assert run["test"].cfg.breakage.ramp_steps == 4000
+    ke, bound = _finished_ramps(run["checks"])
+    assert len(ke) >= 3
+    assert np.all(ke < bound)
+    assert not run["test"].breakage.warnings
+    assert json.loads((tmp_path / "summary.json").read_text())["warnings"] == []
+    _assert_conserved_and_inside(run)
+
+
+def test_a_too_short_ramp_is_warned_about(specimen_100kpa, tmp_path, capfd):
+    """Hard case 5b: a 20-step ramp (4 fragments) blows the fragments apart: the kinetic
+    energy after the ramp exceeds the energy fed in (measured: 3.2x), and the warning is in
+    the log, on stderr and in summary.json. (It also breaks 15x more grains than the default
+    ramp: the force overshoot cascades; 50 steps still warned, 100 steps did not.)"""
+    run = _compress(specimen_100kpa, tmp_path, breakage={"ramp_steps": 20},
+                    compression={"displacement_mm": 0.66, "snapshot_interval_mm": 0.66})
+    warnings = run["test"].breakage.warnings
+    assert warnings and all("the ramp may be too short" in w for w in warnings)
+    ke, bound = _finished_ramps(run["checks"])
+    assert np.any(ke > bound)
+    assert "pycrush: warning: " in capfd.readouterr().err
+    assert "pycrush warning: " in (tmp_path / "log.lammps").read_text()
+    assert json.loads((tmp_path / "summary.json").read_text())["warnings"] == warnings
+
+
+class Sabotaged(OedometerTest):
+    """The tiny oedometer with one particle sabotaged at the first progress line: pushed
+    beyond the side wall and flying outwards, or given a NaN velocity."""
+
+    def __init__(self, cfg, run_dir, how):
+        super().__init__(cfg, run_dir, progress=False)
+        self.how, self.done = how, False
+
+    def _progress_line(self):
+        if self.done:
+            return super()._progress_line()
+        self.done = True
+        p = self.session.particles()
+        k = int(np.argmax(np.hypot(p.position[:, 0], p.position[:, 1])))
+        x, ids = p.position[k].copy(), p.id[k:k + 1]
+        unit = np.array([x[0], x[1], 0.0]) / np.hypot(x[0], x[1])
+        if self.how == "escape":
+            x[:2] = unit[:2] * (self.cfg.specimen.radius + 0.2e-3)
+            self.session.set_per_atom(ids, position=x[None], velocity=(0.5 * unit)[None])
+        else:
+            self.session.set_per_atom(ids, velocity=np.full((1, 3), np.nan))
+
+
+@pytest.mark.parametrize("how, message", [("escape", "escaped the container"),
+                                          ("nan", "NaN")])
+def test_escape_or_nan_stops_the_run_and_keeps_the_files(specimen_100kpa, tmp_path, how, message):
+    """Hard case 7: the run stops with a message naming the particle and the cause; every
+    file written so far stays readable."""
+    data, folder = specimen_100kpa
+    data = json.loads(json.dumps(data))
+    data["compression"].update(displacement_mm=0.6, snapshot_interval_mm=0.1, chunk_steps=500)
+    test = Sabotaged(config_from_dict(data), tmp_path, how)
+    with pytest.raises((RunFailed, EngineError), match=message) as exc:
+        test.run(start_from=folder)
+    assert "\n" not in str(exc.value)
+    comp = read_table(tmp_path / "results.h5", "compression")
+    assert comp["index"].size >= 1
+    state = json.loads((tmp_path / "checkpoint.json").read_text())
+    assert (tmp_path / state["restart"]).is_file()
+    for name in ("config.toml", "summary.json", "log.lammps", "lammps_input.lmp"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert read_atom_dump(tmp_path / "snapshots" / "atoms.0000.lammpstrj").id.size > 50
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"numerics": {"timestep_safety": 1.5}}, r"\[numerics\]\.timestep_safety = 1.5: must be a float in \(0, 1\]"),
+    ({"compression": {"plate_speed_m_s": 0.5}}, r"\[compression\]\.plate_speed_m_s = 0.5: inertial number .* above 1e-2"),
+    ({"compression": {"plate_speed_m_s": 0.05}, "numerics": {"density_scaling": 100.0}},
+     r"plate_speed_m_s = 0.05: inertial number .*density_scaling = 100; must be <="),
+])
+def test_unsafe_numerics_are_refused_before_anything_runs(tmp_path, capsys, changes, message):
+    """Hard case 6: a time-step safety factor above 1, or loading that is not quasi-static
+    (inertial number above 1e-2 at the consolidation stress, mass scaling included), is
+    refused with the reason and the limit before any file is written."""
+    import re
+    from pycrush.cli import main
+    data = tomllib.loads((DATA / "tiny.toml").read_text())
+    for section, values in changes.items():
+        data.setdefault(section, {}).update(values)
+    cfg = tmp_path / "unsafe.toml"
+    cfg.write_text("\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in vals.items())
+                             for sec, vals in data.items()) + "\n")
+    out = tmp_path / "run"
+    assert main(["run", str(cfg), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and re.search(message, err), err
+    assert not out.exists()
