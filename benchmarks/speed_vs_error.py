@@ -66,10 +66,14 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     "combo_5x": ("hertz/history, safety 0.5, mass x4, ramp 800",
                  {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
                                "density_scaling": 4.0}, "breakage": {"ramp_steps": 800}}),
-    "combo_10x": ("hertz/history, safety 0.5, mass x4, plate x2, ramp 400",
+    "combo_10x": ("hertz/history, safety 0.5, mass x4, plate x1.9, ramp 420",
                   {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
-                                "density_scaling": 4.0}, "compression": {"plate_speed_m_s": "x2"},
-                   "breakage": {"ramp_steps": 400}}),
+                                "density_scaling": 4.0}, "compression": {"plate_speed_m_s": "x1.9"},
+                   "breakage": {"ramp_steps": 420}}),
+    "combo_5x_update_30": ("combo_5x with ramp updates every 30 steps",
+                           {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
+                                         "density_scaling": 4.0},
+                            "breakage": {"ramp_steps": 800, "ramp_update_every": 30}}),
     "preset_fast": ("[run].preset = 'fast'", {"run": {"preset": "fast"}}),
 }
 
@@ -160,17 +164,25 @@ def ensemble(runs: list[dict], ref_runs: list[dict] | None = None) -> dict:
     return out
 
 
+def timing(runs: list[dict], solo: bool) -> float:
+    """Median wall time [s]: of the runs timed alone (--retime) or of all runs."""
+    key = "walls_solo" if solo else "walls"
+    return statistics.median([w for r in runs for w in r.get(key, [])])
+
+
 def table(results: dict, names: list[str]) -> list[dict]:
     ref_runs = list(results["reference"].values())
     ref = ensemble(ref_runs, ref_runs)
-    t_ref = statistics.median(ref["walls"])
+    solo_ref = any(r.get("walls_solo") for r in ref_runs)
     rows = []
     for n in names:
         runs = list(results[n].values())
         e = ensemble(runs, ref_runs)
-        t = statistics.median(e["walls"])
-        row = dict(variant=n, change=VARIANTS[n][0], seeds=e["seeds"], wall_s=t, speedup=t_ref / t,
-                   max_de=e["max_de"], i_max=e["i_max"])
+        solo = solo_ref and any(r.get("walls_solo") for r in runs)
+        t, t_ref = timing(runs, solo), timing(ref_runs, solo)
+        row = dict(variant=n, change=VARIANTS[n][0], seeds=e["seeds"], timing="alone" if solo
+                   else "2 at a time", wall_s=t, speedup=t_ref / t, max_de=e["max_de"],
+                   i_max=e["i_max"])
         for k, label in (("b_r", "b_r"), ("alpha", "alpha"), ("p_y", "p_y"), ("events", "events")):
             diff = e[k] - ref[k]
             se = float(np.hypot(e[k + "_se"], ref[k + "_se"]))
@@ -182,7 +194,7 @@ def table(results: dict, names: list[str]) -> list[dict]:
     return rows
 
 
-COLUMNS = [("variant", "{}"), ("change", "{}"), ("seeds", "{}"), ("wall_s", "{:.1f}"),
+COLUMNS = [("variant", "{}"), ("change", "{}"), ("seeds", "{}"), ("timing", "{}"), ("wall_s", "{:.1f}"),
            ("speedup", "{:.2f}"), ("err_b_r", "{:+.1%}"), ("se_b_r", "{:.1%}"),
            ("err_alpha", "{:+.1%}"), ("se_alpha", "{:.1%}"), ("max_de", "{:.4f}"),
            ("err_p_y", "{:+.1%}"), ("se_p_y", "{:.1%}"), ("err_events", "{:+.1%}"),
@@ -235,6 +247,9 @@ def main(argv=None) -> int:
     ap.add_argument("--work", default=str(ROOT / "runs" / "speed_vs_error"))
     ap.add_argument("--out", default=str(ROOT / "docs"))
     ap.add_argument("--table-only", action="store_true", help="only rebuild the outputs")
+    ap.add_argument("--retime", action="store_true",
+                    help="run existing (variant, seed) runs again alone (use --jobs 1) and keep "
+                         "their wall times as the timing; the results must come out identical")
     args = ap.parse_args(argv)
     from concurrent.futures import ThreadPoolExecutor
     work = Path(args.work)
@@ -255,7 +270,7 @@ def main(argv=None) -> int:
             raise SystemExit(f"unknown variant {n!r}; known: {', '.join(VARIANTS)}")
     seeds = [int(x) for x in args.seeds.split(",") if x]
     todo = [(n, sd) for n in names for sd in seeds
-            if not args.table_only and str(sd) not in results.get(n, {})]
+            if not args.table_only and (args.retime or str(sd) not in results.get(n, {}))]
 
     def one(item):
         n, sd = item
@@ -273,6 +288,16 @@ def main(argv=None) -> int:
 
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
         for k, (n, sd, m) in enumerate(pool.map(one, todo)):
+            old = results.get(n, {}).get(str(sd))
+            if old is not None and args.retime:
+                # one rank is deterministic: a rerun must give the same physics
+                if (old["events"], old["particles"]) != (m["events"], m["particles"]) or \
+                        abs(old["b_r"] - m["b_r"]) > 1e-12:
+                    raise SystemExit(f"{n} seed {sd}: the rerun differs ({m['events']} events, "
+                                     f"B_r {m['b_r']}) from the first run ({old['events']}, "
+                                     f"{old['b_r']})")
+                old.setdefault("walls_solo", []).append(m["wall"])
+                m = old
             results.setdefault(n, {})[str(sd)] = m
             cache.write_text(json.dumps(results, indent=1))
             print(f"[{k + 1}/{len(todo)}] {n} seed {sd}: {m['wall']:.1f} s, events {m['events']}, "
@@ -285,7 +310,8 @@ def main(argv=None) -> int:
               f"{os.cpu_count()} cores), 1 MPI rank per run, {args.jobs} run(s) at a time, specimen "
               f"of {Path(args.config).name} (one specimen; breakage seeds "
               f"{', '.join(sorted(results['reference']))} for the reference); wall time = "
-              f"compression stage, median over the runs; err = (mean - reference mean) / "
+              f"compression stage, median over the runs ('alone': rerun one at a time with --retime, "
+              f"against the reference rerun the same way); err = (mean - reference mean) / "
               f"reference mean; se = its standard error.")
     write_outputs(table(results, shown), Path(args.out), header)
     print(f"wrote {args.out}/speed-vs-error-table.md, .csv, .png")

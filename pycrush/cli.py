@@ -44,6 +44,9 @@ def cmd_run(args) -> int:
     start_from = None
     try:
         cfg = load_config(args.config)
+        if is_root:
+            for note in cfg.notes:
+                print(f"pycrush: note: {note}", file=sys.stderr)
         run_dir = Path(args.output) if args.output else cfg.run_dir()
         test = _make_test(cfg, run_dir, comm, progress=not args.quiet)
         test.render_all()   # template errors before anything is written

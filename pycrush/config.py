@@ -220,6 +220,7 @@ class Config:
     numerics: NumericsSection = NumericsSection()
     breakage: BreakageSection = BreakageSection()
     source: str = ""  # path of the TOML file it came from, "" if built in code
+    notes: tuple[str, ...] = ()  # e.g. preset values the file overrides (the CLI prints them)
 
     @property
     def simulation_density(self) -> float:
@@ -338,23 +339,32 @@ def _check_consistency(cfg: Config) -> None:
 # together with a new measurement.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "": {},
+    # 9.5x fewer steps (safety 0.2 -> 0.5: x2.5; masses x14.4: x3.8) with the ramp kept at the
+    # faithful ramp's strain (4000 / 9.5 = 420 steps), and the faster contact law. Measured on
+    # the small sample (5 seeds): ~12x faster, B_r and alpha within the ensemble's noise.
     "fast": {
-        "numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5},
-        "breakage": {"check_interval": 300},
+        "numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
+                     "density_scaling": 14.4},
+        "breakage": {"ramp_steps": 420},
     },
 }
 
 
-def apply_preset(data: dict[str, Any]) -> dict[str, Any]:
-    """The nested dict with the preset's values filled in under the user's own keys."""
+def apply_preset(data: dict[str, Any]) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """The nested dict with the preset's values filled in under the user's own keys, and a
+    note for every preset value that a key of the file overrides."""
     run = data.get("run", {})
     name = run.get("preset", "") if isinstance(run, dict) else ""
     if name not in PRESETS:
         build_section("run", {"preset": name})   # raises the one-line error
     out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    notes = []
     for section, values in PRESETS[name].items():
-        out[section] = {**values, **out.get(section, {})}
-    return out
+        mine = out.get(section, {})
+        notes += [f"preset {name!r}: [{section}].{k} = {mine[k]!r} from the file overrides the "
+                  f"preset's {v!r}" for k, v in values.items() if k in mine and mine[k] != v]
+        out[section] = {**values, **mine}
+    return out, tuple(notes)
 
 
 def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
@@ -364,9 +374,9 @@ def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
             raise ConfigError(f"[{name}]: unknown section; allowed sections: {', '.join(SECTIONS)}")
         if not isinstance(values, dict):
             raise ConfigError(f"[{name}]: must be a table of keys, got {values!r}")
-    data = apply_preset(data)
+    data, notes = apply_preset(data)
     sections = {name: build_section(name, data.get(name, {})) for name in SECTIONS}
-    cfg = Config(**sections, source=str(source))
+    cfg = Config(**sections, source=str(source), notes=notes)
     _check_consistency(cfg)
     return cfg
 

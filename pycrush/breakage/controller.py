@@ -191,7 +191,7 @@ class BreakageController:
     def assess_global(self, session) -> Assessment:
         """The same criterion on the gathered contact table (what one rank would decide)."""
         p = session.particles()
-        c = session.contacts(p)
+        c = session.contacts(p, refresh=False)    # the step the local assessment saw
         k1 = np.searchsorted(p.id, c.id1)
         pair = c.id2 >= 0
         k2 = np.searchsorted(p.id, np.where(pair, c.id2, p.id[0]))

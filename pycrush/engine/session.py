@@ -349,12 +349,19 @@ class LammpsSession:
         # replace column 0 (flag) by the particle id for gathering
         return np.column_stack([ids[touching], arr[touching, 1:]])
 
-    def contacts(self, particles: ParticleState | None = None) -> ContactTable:
+    def contacts(self, particles: ParticleState | None = None, refresh: bool = True) -> ContactTable:
         """All compressive contacts, particle-particle and particle-wall (gathered).
 
-        Reads the state of the last completed step; call after a run.
+        Reads the state of the last completed step. ``refresh``: if particles were created,
+        deleted or resized since, first recompute the forces ('run 0'): LAMMPS' contact computes
+        would otherwise return the last step's table, with deleted ids (seen when a snapshot
+        fell right after a breakage). ``refresh=False`` reads that last step as it is.
         """
         self._ensure_setup()
+        if refresh and self._dirty:
+            self.command("run 0 pre yes post no")
+            self._dirty = False
+            particles = None
         if particles is None:
             particles = self.particles()
         data, ids = self._local_pairs()

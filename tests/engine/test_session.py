@@ -38,8 +38,15 @@ def test_session_creates_particles_and_reads_them_back(tmp_path):
         s.run(1)
         c = s.contacts()
         assert len(c) == 1 and c.normal_force[0] > 0
+        # contacts read after a deletion (no run since) must not show the deleted particle:
+        # LAMMPS' computes keep the last step's table until something recomputes it
+        s.create_particles([9], [[0, 0.00205, 0.001]], radius=[0.0011], mass=[1e-5])
         s.delete_particles([3])
-        assert s.natoms == 1
+        assert s.natoms == 2
+        c = s.contacts()
+        assert 3 not in c.id1 and 3 not in c.id2
+        assert len(c) == 1 and {int(c.id1[0]), int(c.id2[0])} == {7, 9}
+        assert s.contacts(refresh=False).id1.size == 1   # already recomputed: nothing stale
     assert (tmp_path / "lammps_input.lmp").read_text().count("pair_style granular") == 1
 
 

@@ -74,6 +74,10 @@ def test_preset_fills_defaults_but_never_a_users_key():
     assert fast.as_dict() != config_from_dict({}).as_dict()
     mine = config_from_dict({"run": {"preset": "fast"}, "numerics": {"contact_law": "hertz/material"}})
     assert mine.numerics.contact_law == "hertz/material"
+    # the override is not silent: a note names the key, the file's value and the preset's
+    assert mine.notes == ("preset 'fast': [numerics].contact_law = 'hertz/material' from the file "
+                          "overrides the preset's 'hertz/history'",)
+    assert fast.notes == ()
     # the written config reloads to the same values (preset + explicit keys agree)
     assert config_from_dict(tomllib.loads(to_toml(fast))).as_dict() == fast.as_dict()
 
