@@ -40,7 +40,7 @@ def load(path: Path):
 def instrumented(cfg) -> tuple[BreakageController, dict]:
     """A controller whose check parts are timed."""
     stats = dict(extract=0.0, assess=0.0, checks=0, full_checks=0, ends=0, replace=0.0,
-                 events=0, ramps=0.0)
+                 events=0, ramps=0.0, screen=0.0, screens=0)
     b = BreakageController(cfg)
 
     def assess_local(session, ends=None, _b=b):
@@ -88,6 +88,14 @@ def instrumented(cfg) -> tuple[BreakageController, dict]:
         _orig(test)
         stats["ramps"] += time.perf_counter() - t0
 
+    def timed_screen(test, _orig=b._screened_out):
+        t0 = time.perf_counter()
+        out = _orig(test)
+        stats["screen"] += time.perf_counter() - t0
+        stats["screens"] += 1
+        return out
+
+    b._screened_out = timed_screen
     b.assess_local = assess_local
     b._candidates = timed_candidates
     b._check = timed_check
@@ -153,6 +161,13 @@ def main(argv=None) -> int:
     on = stats["checked, pre-screen on"]
     print(f"| checks | {full['checks']} (every {base.breakage.check_interval} steps); "
           f"pre-screen ended {on['checks'] - on['full_checks']} of {on['checks']} |")
+    print(f"| pre-screen (one LAMMPS-side maximum) | {1e3 * on['screen'] / max(on['screens'], 1):.3f} ms "
+          f"per check |")
+    per_interval = med["bare"] / max(full["checks"], 1)
+    print(f"| bare LAMMPS per check interval | {1e3 * per_interval:.2f} ms |")
+    print(f"| cost per check / bare interval: pre-screen, full check | "
+          f"{100 * on['screen'] / max(on['screens'], 1) / per_interval:.1f} %, "
+          f"{100 * per_full / per_interval:.1f} % |")
     print(f"| full check: extraction | {1e3 * full['extract'] / max(full['full_checks'], 1):.3f} ms |")
     print(f"| full check: criterion | {1e3 * full['assess'] / max(full['full_checks'], 1):.3f} ms |")
     print(f"| full check per 10^4 contact ends | {1e3 * per_full * 1e4 / max(ends_per_check, 1):.3f} ms "

@@ -74,6 +74,19 @@ VARIANTS: dict[str, tuple[str, dict]] = {
                            {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
                                          "density_scaling": 4.0},
                             "breakage": {"ramp_steps": 800, "ramp_update_every": 30}}),
+    "candidate_a": ("hertz/history, safety 0.35, mass x14.4, ramp 600",
+                    {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.35,
+                                  "density_scaling": 14.4}, "breakage": {"ramp_steps": 600}}),
+    "candidate_b": ("candidate_a with ramp updates every 20 steps",
+                    {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.35,
+                                  "density_scaling": 14.4},
+                     "breakage": {"ramp_steps": 600, "ramp_update_every": 20}}),
+    "candidate_c": ("hertz/history, safety 0.35, mass x4, ramp 1140",
+                    {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.35,
+                                  "density_scaling": 4.0}, "breakage": {"ramp_steps": 1140}}),
+    "candidate_d": ("hertz/history, safety 0.35, mass x4, ramp 2000",
+                    {"numerics": {"contact_law": "hertz/history", "timestep_safety": 0.35,
+                                  "density_scaling": 4.0}, "breakage": {"ramp_steps": 2000}}),
     "preset_fast": ("[run].preset = 'fast'", {"run": {"preset": "fast"}}),
 }
 
@@ -191,7 +204,30 @@ def table(results: dict, names: list[str]) -> list[dict]:
             row[label] = e[k]
         row["p_y"] /= 1e6
         rows.append(row)
+        if n == "reference" and len(ref_runs) > 2:
+            rows.append(spread_row(ref_runs, ref))
     return rows
+
+
+def spread_row(ref_runs: list[dict], ref: dict) -> dict:
+    """What one faithful run's error is (the floor any single-run comparison sits on): the
+    standard deviation over the reference seeds / their mean, and max |delta e| of one seed
+    against the mean of the others (averaged over seeds)."""
+    row = dict(variant="one faithful run", change="spread of single reference runs (std / mean)",
+               seeds=len(ref_runs), timing="-", wall_s=float("nan"), speedup=1.0,
+               i_max=ref["i_max"])
+    de = []
+    for k in range(len(ref_runs)):
+        others = ref_runs[:k] + ref_runs[k + 1:]
+        de.append(ensemble([ref_runs[k]], others)["max_de"])
+    row["max_de"] = float(np.mean(de))
+    for key in ("b_r", "alpha", "p_y", "events"):
+        v = np.array([r[key] for r in ref_runs], float)
+        row[f"err_{key}"] = float(v.std(ddof=1) / v.mean())
+        row[f"se_{key}"] = float("nan")
+        row[key] = float(v.mean())
+    row["p_y"] /= 1e6
+    return row
 
 
 COLUMNS = [("variant", "{}"), ("change", "{}"), ("seeds", "{}"), ("timing", "{}"), ("wall_s", "{:.1f}"),
@@ -219,7 +255,7 @@ def write_outputs(rows: list[dict], out: Path, header: str) -> None:
     (out / "speed-vs-error-table.md").write_text("\n".join(md) + "\n")
     fig, ax = plt.subplots(figsize=(7, 4.8))
     for r in rows:
-        if r["variant"] == "reference":
+        if r["variant"] in ("reference", "one faithful run"):
             continue
         err = max(abs(r["err_b_r"]), abs(r["err_alpha"]))
         se = max(r["se_b_r"], r["se_alpha"])
@@ -298,8 +334,16 @@ def main(argv=None) -> int:
                                      f"{old['b_r']})")
                 old.setdefault("walls_solo", []).append(m["wall"])
                 m = old
+            elif args.retime:
+                m["walls_solo"] = [m["wall"]]
             results.setdefault(n, {})[str(sd)] = m
-            cache.write_text(json.dumps(results, indent=1))
+            # merge into the file as it is now: another invocation may have added runs since
+            current = json.loads(cache.read_text()) if cache.is_file() else {}
+            current.setdefault(n, {})[str(sd)] = m
+            tmp = cache.with_suffix(".tmp")
+            tmp.write_text(json.dumps(current, indent=1))
+            tmp.replace(cache)
+            results = current
             print(f"[{k + 1}/{len(todo)}] {n} seed {sd}: {m['wall']:.1f} s, events {m['events']}, "
                   f"B_r {m['b_r']:.4f}, alpha {m['alpha']:.3f}", flush=True)
     if "reference" not in results or len(results["reference"]) < 2:

@@ -334,6 +334,10 @@ def _check_consistency(cfg: Config) -> None:
                           f"displacement_mm = {c.displacement_mm:g}")
 
 
+# Above this time-step safety factor the Rayleigh step stops being accurate at MPa stresses
+# (benchmarks/speed_vs_error.py: 0.35 matched the faithful 0.2 before breakage, 0.5 did not).
+SAFETY_ACCURATE = 0.35
+
 # Presets: values that replace defaults (never keys the user set). "fast" is the measured
 # recommendation of benchmarks/speed_vs_error.py (docs/speed-vs-error.md): change it only
 # together with a new measurement.
@@ -341,7 +345,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "": {},
     # 9.5x fewer steps (safety 0.2 -> 0.5: x2.5; masses x14.4: x3.8) with the ramp kept at the
     # faithful ramp's strain (4000 / 9.5 = 420 steps), and the faster contact law. Measured on
-    # the small sample (5 seeds): ~12x faster, B_r and alpha within the ensemble's noise.
+    # the small sample (10 seeds against 9, docs/speed-and-accuracy.md): 10.5x faster, alpha
+    # and the number of events within 1 %, B_r +7 % (+-3 %), the early curve softer.
     "fast": {
         "numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
                      "density_scaling": 14.4},
@@ -376,6 +381,10 @@ def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
             raise ConfigError(f"[{name}]: must be a table of keys, got {values!r}")
     data, notes = apply_preset(data)
     sections = {name: build_section(name, data.get(name, {})) for name in SECTIONS}
+    if sections["numerics"].timestep_safety > SAFETY_ACCURATE:
+        notes += (f"[numerics].timestep_safety = {sections['numerics'].timestep_safety:g} is above "
+                  f"{SAFETY_ACCURATE:g}: stable, but on the small sample 0.5 gave a 20-40 % softer "
+                  f"response at MPa stresses before any grain broke (docs/speed-and-accuracy.md)",)
     cfg = Config(**sections, source=str(source), notes=notes)
     _check_consistency(cfg)
     return cfg

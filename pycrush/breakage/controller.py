@@ -104,17 +104,24 @@ class BreakageController:
     def _update_ramps(self, test) -> None:
         session = test.session
         step = session.step
-        still = []
+        still, ids, radii, finished = [], [], [], []
         for batch in self.growing:
             age = step - batch["start"]
             r = ramp_radius(batch["r0"], batch["r1"], age, self.b.ramp_steps)
             done = age >= self.b.ramp_steps
-            session.set_per_atom(batch["ids"], radius=r,
-                                 growing=np.zeros(len(r), np.int64) if done else None)
+            ids.append(batch["ids"])
+            radii.append(r)
             batch["r_set"] = r
             (self.ended if done else still).append(batch)
             if done:
+                finished.append(batch["ids"])
                 self._floor = None     # the batch may break from now on
+        # one call for every growing batch (one per batch cost 16 % of a breaking run)
+        if ids:
+            session.set_per_atom(np.concatenate(ids), radius=np.concatenate(radii))
+        if finished:
+            done_ids = np.concatenate(finished)
+            session.set_per_atom(done_ids, growing=np.zeros(len(done_ids), np.int64))
         self.growing = still
 
     def _growth_increment(self, ends: dict) -> np.ndarray:

@@ -185,6 +185,7 @@ class LammpsSession:
         self.run_seconds += time.perf_counter() - t0
         self.run_calls += 1
         self._dirty = False
+        self._topology_changed = False
         self._needs_setup = False
 
     def set_variable(self, name: str, value: float) -> None:
@@ -352,15 +353,18 @@ class LammpsSession:
     def contacts(self, particles: ParticleState | None = None, refresh: bool = True) -> ContactTable:
         """All compressive contacts, particle-particle and particle-wall (gathered).
 
-        Reads the state of the last completed step. ``refresh``: if particles were created,
-        deleted or resized since, first recompute the forces ('run 0'): LAMMPS' contact computes
-        would otherwise return the last step's table, with deleted ids (seen when a snapshot
-        fell right after a breakage). ``refresh=False`` reads that last step as it is.
+        Reads the state of the last completed step. ``refresh``: if particles were created or
+        deleted since, first recompute the forces ('run 0'): LAMMPS' contact computes would
+        otherwise return the last step's table, with deleted ids (seen when a snapshot fell
+        right after a breakage). Only then: a force computation also advances the tangential
+        contact history, so a 'run 0' is not free (radius changes keep the last step's table,
+        whose ids are all valid). ``refresh=False`` reads the last step as it is.
         """
         self._ensure_setup()
-        if refresh and self._dirty:
+        if refresh and getattr(self, "_topology_changed", False):
             self.command("run 0 pre yes post no")
             self._dirty = False
+            self._topology_changed = False
             particles = None
         if particles is None:
             particles = self.particles()
@@ -494,6 +498,7 @@ class LammpsSession:
                               f"{self.natoms - before} (positions outside the box?)")
         self.set_per_atom(ids, radius=radius, mass=mass, generation=generation, parent=parent,
                           strength=strength, growing=growing)
+        self._topology_changed = True
 
     def set_per_atom(self, ids: np.ndarray, radius=None, mass=None, generation=None,
                      parent=None, strength=None, growing=None, omega=None, velocity=None,
@@ -532,6 +537,7 @@ class LammpsSession:
         self.command("delete_atoms group pc_delete compress no")
         self.command("group pc_delete delete")
         self._dirty = True
+        self._topology_changed = True
 
     def zero_velocities(self) -> None:
         self.command("velocity all set 0.0 0.0 0.0")

@@ -75,9 +75,11 @@ def test_preset_fills_defaults_but_never_a_users_key():
     mine = config_from_dict({"run": {"preset": "fast"}, "numerics": {"contact_law": "hertz/material"}})
     assert mine.numerics.contact_law == "hertz/material"
     # the override is not silent: a note names the key, the file's value and the preset's
-    assert mine.notes == ("preset 'fast': [numerics].contact_law = 'hertz/material' from the file "
-                          "overrides the preset's 'hertz/history'",)
-    assert fast.notes == ()
+    assert mine.notes[0] == ("preset 'fast': [numerics].contact_law = 'hertz/material' from the "
+                             "file overrides the preset's 'hertz/history'")
+    # the preset's own time step is noted as inaccurate before breakage (measured; see docs)
+    assert [n for n in fast.notes if "overrides" in n] == []
+    assert any("timestep_safety = 0.5 is above 0.35" in n for n in fast.notes)
     # the written config reloads to the same values (preset + explicit keys agree)
     assert config_from_dict(tomllib.loads(to_toml(fast))).as_dict() == fast.as_dict()
 
@@ -85,3 +87,9 @@ def test_preset_fills_defaults_but_never_a_users_key():
 def test_simulation_density_is_scaled():
     cfg = config_from_dict({"numerics": {"density_scaling": 4.0}, "compression": {"plate_speed_m_s": 0.001}})
     assert cfg.simulation_density == 4.0 * cfg.material.density_kg_m3
+
+
+def test_an_inaccurate_time_step_is_noted():
+    assert config_from_dict({"numerics": {"timestep_safety": 0.35}}).notes == ()
+    (note,) = config_from_dict({"numerics": {"timestep_safety": 0.5}}).notes
+    assert note.startswith("[numerics].timestep_safety = 0.5 is above 0.35")
