@@ -44,8 +44,7 @@ def instrumented(cfg) -> tuple[BreakageController, dict]:
     b = BreakageController(cfg)
 
     def assess_local(session, ends=None, _b=b):
-        t0 = time.perf_counter()
-        if ends is None:
+        if ends is None:     # extraction is timed where _candidates calls it
             ends = session.local_contact_ends()
         t1 = time.perf_counter()
         a = criterion.assess(ends["pid"], ends["other"], ends["force"], ends["r_particle"],

@@ -265,7 +265,6 @@ class BreakageController:
             self.checks.append(dict(check_step=session.step, check_time=session.time, broken=0,
                                     ratio_max=screened, ke_before=np.nan, ke_after_ramp=np.nan,
                                     ke_bound=np.nan, fragments_moved_inside=0, screened=1))
-            self.screened_checks = getattr(self, "screened_checks", 0) + 1
             return 0
         ids, ratio, force, flim, other, ratio_max = self._candidates(session)
         if self.b.verify_decisions:

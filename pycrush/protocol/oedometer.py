@@ -382,7 +382,7 @@ class OedometerTest:
 
     # ------------------------------------------------------------------ stage 1
     def prepare(self) -> None:
-        cfg, s, m = self.cfg, self.cfg.specimen, self.cfg.material
+        cfg, s = self.cfg, self.cfg.specimen
         session = self.session
         v_cyl = cylinder_volume(s.radius, s.height)
         v_solid = v_cyl / (1.0 + s.void_ratio)
@@ -439,7 +439,7 @@ class OedometerTest:
 
     # ------------------------------------------------------------------ stage 2
     def consolidate(self) -> None:
-        c, s = self.cfg.consolidation, self.cfg.specimen
+        c = self.cfg.consolidation
         session = self.session
         self.apply_templates("consolidate")
         self.set_timestep(self.timestep_for(self._radius_min()))

@@ -1,5 +1,4 @@
 """A grain between two plates breaks at the force the criterion predicts."""
-import numpy as np
 import pytest
 
 from pycrush.breakage.criterion import effective_modulus, limit_force

@@ -6,13 +6,11 @@ exceeded), and a run stops when the kinetic energy exceeds the energy available 
 + kinetic and elastic energy at the start of compression, [numerics].kinetic_energy_limit).
 """
 import json
-import math
 import tomllib
 
 import numpy as np
 import pytest
 
-from pycrush.breakage.controller import BreakageController
 from pycrush.config import config_from_dict
 from pycrush.engine.session import EngineError
 from pycrush.io.contacts import read_contacts
