@@ -71,6 +71,17 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
     results = run_dir / "results.h5"
     if not results.is_file():
         raise AnalysisError(f"{run_dir}: no results.h5 - not a pycrush run folder")
+    with h5py.File(results, "r") as h5:
+        has_rows = "compression" in h5 and "index" in h5["compression"]
+        stages = list(h5["stages"].keys()) if "stages" in h5 else []
+    # in the order they ran (HDF5 lists groups alphabetically)
+    order = ("prepare", "consolidate", "compress")
+    stages.sort(key=lambda s: order.index(s) if s in order else len(order))
+    if not has_rows:
+        done = ", ".join(stages) if stages else "no stage"
+        raise AnalysisError(f"{run_dir}: nothing to analyse - the run holds {done} and no "
+                            f"compression snapshot (stopped before compression, or failed; "
+                            f"see its log.lammps and summary.json)")
     comp = read_table(results, "compression")
     files = snapshot_files(run_dir)
     if not files:
