@@ -35,7 +35,7 @@ class RunSection:
     templates: str = _spec("", doc="folder of the user's own LAMMPS templates; default: the project's templates/")
     preset: str = _spec("", choices=("", "fast"),
                         doc="'' = every default faithful to the paper; 'fast' = the measured "
-                            "speed/accuracy trade-off of docs/speed-vs-error.md (keys set in the "
+                            "speed/accuracy trade-off of docs/speed-and-accuracy.md (keys set in the "
                             "file still win)")
 
 
@@ -339,7 +339,7 @@ def _check_consistency(cfg: Config) -> None:
 SAFETY_ACCURATE = 0.35
 
 # Presets: values that replace defaults (never keys the user set). "fast" is the measured
-# recommendation of benchmarks/speed_vs_error.py (docs/speed-vs-error.md): change it only
+# recommendation of benchmarks/speed_vs_error.py (docs/speed-and-accuracy.md, docs/speed-vs-error-table.md): change it only
 # together with a new measurement.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "": {},

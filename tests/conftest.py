@@ -12,5 +12,5 @@ def root():
 
 
 def pytest_configure(config):
-    # OpenMP threads spin-wait and collapse when another process holds a core (lammps-notes.md)
+    # OpenMP threads spin-wait and collapse when another process holds a core (docs/lammps-pitfalls.md)
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -7,7 +7,7 @@ stress p = (s_xx + s_yy + s_zz)/3 is exact, while the off-diagonal terms lack th
 tangential part (a few per cent in compression).
 
 Averages over particles: the plain mean of p over particles (each particle counts once, as
-in method.md) and the volume-weighted mean sum V_p p_p / sum V_p (the mean stress in the
+in docs/method.md) and the volume-weighted mean sum V_p p_p / sum V_p (the mean stress in the
 solid).
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@ r"""The F_max breakage criterion of Russell & Wood (2009) with a Hertz contact a
 
 A particle breaks when one of its contacts carries a normal force F with
 
-    F >= sigma_lim pi a^2,     a = (3 F R* / (4 E*))^(1/3)                (method.md eq. 1)
+    F >= sigma_lim pi a^2,     a = (3 F R* / (4 E*))^(1/3)                (docs/method.md eq. 1)
 
 Since a depends on F, the inequality has a closed form: F^(1/3) >= sigma pi (3 R*/(4 E*))^(2/3),
 

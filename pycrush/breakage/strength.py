@@ -1,6 +1,6 @@
 r"""Size-dependent particle strength (Weibull statistics, McDowell & de Bono 2013).
 
-    sigma_lim(d) = sigma_lim0 (d / d0)^(-3/m)                         (method.md eq. 2)
+    sigma_lim(d) = sigma_lim0 (d / d0)^(-3/m)                         (docs/method.md eq. 2)
 
 Default (the paper): every particle has this strength of its size. Option ``"weibull"``:
 each particle draws its own strength from a Weibull distribution of modulus m whose MEAN

@@ -53,7 +53,7 @@ def mpi_world():
 
 
 def _preload_libmpi() -> None:
-    """The mpich wheel puts libmpi.so.12 in <venv>/lib, off the loader path (lammps-notes.md)."""
+    """The mpich wheel puts libmpi.so.12 in <venv>/lib, off the loader path (docs/lammps-pitfalls.md)."""
     candidates = [Path(sys.prefix) / "lib" / "libmpi.so.12"]
     try:
         from importlib.metadata import files
@@ -175,7 +175,7 @@ class LammpsSession:
 
     def run(self, steps: int, pre: bool | None = None) -> None:
         """Advance ``steps`` time steps. ``pre`` defaults to yes after any change of atoms or
-        radii (with ``pre no`` a grown sphere's new contacts produced no force: lammps-notes.md)."""
+        radii (with ``pre no`` a grown sphere's new contacts produced no force: docs/lammps-pitfalls.md)."""
         if steps <= 0:
             return
         if pre is None:
