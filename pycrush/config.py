@@ -32,7 +32,9 @@ class RunSection:
     name: str = _spec("run", doc="label of the run, used in reports")
     seed: int = _spec(1, lo=0, doc="seed of every random choice (placement, orientation, strength)")
     output: str = _spec("", doc="run folder; default runs/<name>; relative paths are from the working directory")
-    templates: str = _spec("", doc="folder of the user's own LAMMPS templates; default: the project's templates/")
+    templates: str = _spec("", doc="folder of the user's own LAMMPS templates; default: the "
+                                   "project's templates/; a relative path is from the "
+                                   "configuration file's folder")
     preset: str = _spec("", choices=("", "fast"),
                         doc="'' = every default faithful to the paper; 'fast' = the measured "
                             "speed/accuracy trade-off of docs/speed-and-accuracy.md (keys set in the "
@@ -156,7 +158,10 @@ class NumericsSection:
 class BreakageSection:
     enabled: bool = _spec(False, doc="break particles during compression")
     configuration: int = _spec(4, choices=(4, 9, 21, 45), doc="Apollonian fragments per breakage")
-    pattern_file: str = _spec("", doc="user fragment pattern (JSON/CSV of x,y,z,r); overrides configuration")
+    pattern_file: str = _spec("", doc="user fragment pattern: JSON or CSV of x, y, z, r in units "
+                                      "of the parent radius (docs/breakage.md); overrides "
+                                      "configuration; a relative path is from the "
+                                      "configuration file's folder")
     check_interval: int = _spec(100, lo=1, doc="steps between breakage checks")
     ramp_steps: int = _spec(4000, lo=1, doc="steps over which fragment radii grow to s x inscribed")
     ramp_update_every: int = _spec(10, lo=1, doc="steps between radius updates of growing fragments")
@@ -372,6 +377,22 @@ def apply_preset(data: dict[str, Any]) -> tuple[dict[str, Any], tuple[str, ...]]
     return out, tuple(notes)
 
 
+# keys that name a file or folder: relative to the configuration file, as a user who keeps
+# a pattern next to the TOML file expects (not to wherever pycrush was started)
+PATH_KEYS = (("run", "templates"), ("breakage", "pattern_file"))
+
+
+def _resolve_paths(data: dict[str, Any], base: Path | None) -> dict[str, Any]:
+    if base is None:
+        return data
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for section, key in PATH_KEYS:
+        value = out.get(section, {}).get(key)
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            out[section][key] = str((base / value).resolve())
+    return out
+
+
 def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
     """Validate a nested dict (as parsed from TOML) into a :class:`Config`."""
     for name, values in data.items():
@@ -380,6 +401,7 @@ def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
         if not isinstance(values, dict):
             raise ConfigError(f"[{name}]: must be a table of keys, got {values!r}")
     data, notes = apply_preset(data)
+    data = _resolve_paths(data, Path(source).parent if source else None)
     sections = {name: build_section(name, data.get(name, {})) for name in SECTIONS}
     if sections["numerics"].timestep_safety > SAFETY_ACCURATE:
         notes += (f"[numerics].timestep_safety = {sections['numerics'].timestep_safety:g} is above "
@@ -401,6 +423,12 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    if "specimen" not in data:
+        # every key has a default, so an empty file would silently run the paper's 845-grain
+        # specimen for minutes: a configuration must at least say which specimen it means
+        found = ", ".join(f"[{k}]" for k in data) or "nothing"
+        raise ConfigError(f"{path}: no [specimen] table (found {found}); a run configuration "
+                          f"states its specimen, e.g. copy inputs/small.toml")
     return config_from_dict(data, source=str(path))
 
 

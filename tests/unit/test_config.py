@@ -1,4 +1,6 @@
 """Configuration validation: every bad input gives a one-line error naming the key."""
+import re
+
 import pytest
 
 from pycrush.config import ConfigError, config_from_dict, load_config, to_toml
@@ -93,3 +95,27 @@ def test_an_inaccurate_time_step_is_noted():
     assert config_from_dict({"numerics": {"timestep_safety": 0.35}}).notes == ()
     (note,) = config_from_dict({"numerics": {"timestep_safety": 0.5}}).notes
     assert note.startswith("[numerics].timestep_safety = 0.5 is above 0.35")
+
+
+def test_relative_paths_are_read_from_the_configuration_files_folder(tmp_path, monkeypatch):
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "cases" / "two.csv").write_text("x,y,z,r\n0.5,0,0,0.5\n-0.5,0,0,0.5\n")
+    cfg = tmp_path / "cases" / "run.toml"
+    cfg.write_text('[specimen]\nheight_mm = 15.0\n[breakage]\npattern_file = "two.csv"\n'
+                   '[run]\ntemplates = "../my_templates"\n')
+    monkeypatch.chdir(tmp_path)          # started from elsewhere
+    c = load_config(cfg)
+    assert c.breakage.pattern_file == str(tmp_path / "cases" / "two.csv")
+    assert c.run.templates == str(tmp_path / "my_templates")
+    # written with absolute paths, the resolved configuration reloads from any folder
+    again = config_from_dict(tomllib.loads(to_toml(c)), source=str(tmp_path / "x" / "config.toml"))
+    assert again.breakage.pattern_file == c.breakage.pattern_file
+
+
+@pytest.mark.parametrize("text, found", [("", "found nothing"), ("[run]\nname = 'x'\n", "found [run]")])
+def test_a_file_without_a_specimen_is_refused(tmp_path, text, found):
+    cfg = tmp_path / "empty.toml"
+    cfg.write_text(text)
+    with pytest.raises(ConfigError, match=rf"no \[specimen\] table \({re.escape(found)}\)") as exc:
+        load_config(cfg)
+    assert "\n" not in str(exc.value)
