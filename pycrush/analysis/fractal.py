@@ -19,6 +19,10 @@ import numpy as np
 
 from .gradation import number_exceeding
 
+#: Fractal dimension of the ultimate gradation of crushed granular materials that Einav (2007)
+#: adopts for his limit gradation (measured ultimate gradations of crushed sands lie near 2.5).
+EINAV_ULTIMATE_ALPHA = 2.5
+
 
 @dataclass
 class FractalFit:

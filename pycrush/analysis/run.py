@@ -43,7 +43,8 @@ UNITS = {"id": "", "diameter": "m", "mass": "kg", "generation": "", "parent": ""
          "coordination": "", "coordination_pdf": "", "rose_theta": "rad", "rose_share": "",
          "rose_mean_force": "N", "sizes": "m", "number_exceeding": "", "fraction_finer": "",
          "stress_vertical": "Pa", "void_ratio": "", "displacement": "m", "strain": "",
-         "alpha": "", "alpha_r2": "", "breakage_potential": "", "relative_breakage": "",
+         "alpha": "", "alpha_r2": "", "alpha_log10_k": "log10 of k in N = k d^-alpha, d in m",
+         "alpha_d_lo": "m", "alpha_d_hi": "m", "alpha_points": "", "breakage_potential": "", "relative_breakage": "",
          "p_mean": "Pa", "p_volume_weighted": "Pa", "fabric_1": "", "fabric_2": "",
          "fabric_3": "", "fabric_deviator": "", "coordination_mean": "", "particles": "",
          "number": "", "number_percent": "%", "mass_percent": "%", "events": ""}
@@ -89,7 +90,8 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
     with h5py.File(results, "r") as h5:
         events = {k: h5["events"][k][()] for k in h5["events"]} if "events" in h5 else None
     prog = Progress("analyze", progress)
-    snaps, series = [], {k: [] for k in ("alpha", "alpha_r2", "breakage_potential", "p_mean",
+    snaps, series = [], {k: [] for k in ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo",
+                                         "alpha_d_hi", "alpha_points", "breakage_potential", "p_mean",
                                          "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
                                          "fabric_deviator", "coordination_mean", "particles")}
     first = read_atom_dump(files[0][0])
@@ -108,6 +110,10 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
         th, share, mf = rose(c)
         series["alpha"].append(fit.alpha)
         series["alpha_r2"].append(fit.r2)
+        series["alpha_log10_k"].append(fit.log10_k)
+        series["alpha_d_lo"].append(fit.d_lo)
+        series["alpha_d_hi"].append(fit.d_hi)
+        series["alpha_points"].append(fit.points)
         series["breakage_potential"].append(breakage_potential(d, p.mass))
         series["p_mean"].append(stress["mean"])
         series["p_volume_weighted"].append(stress["volume_weighted"])

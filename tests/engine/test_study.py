@@ -41,7 +41,7 @@ def test_variants_compress_the_same_specimen(tiny_study):
 def test_comparison_report_has_both_configurations(tiny_study):
     out, _ = tiny_study
     md = (out / "report" / "report.md").read_text()
-    assert "| config_4 |" in md and "| config_45 |" in md and "atom_steps_per_s" in md
+    assert "| config_4 |" in md and "| config_45 |" in md and "atom-steps per s" in md and "nan" not in md
     with h5py.File(out / "report" / "study.h5") as h5:
         assert list(h5["configuration"][()]) == [4, 45]
         assert np.all(h5["events"][()] > 0) and np.all(h5["wall_time_s"][()] > 0)
