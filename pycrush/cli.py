@@ -1,18 +1,19 @@
-"""Command line: ``pycrush run | fragments | ...``.
+"""Command line: ``pycrush run | analyze | report | study | fragments``.
 
 Exit codes: 0 success; 1 the simulation failed (LAMMPS error, lost atoms, NaN, no
 convergence) - files written so far are kept; 2 bad input (configuration, template,
-run folder already exists) - nothing is written.
+run folder already exists) - nothing is written; 130 interrupted (Ctrl-C) - files kept,
+``--resume`` continues.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 from pathlib import Path
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_INTERRUPTED = 130        # 128 + SIGINT, as a shell reports Ctrl-C
 
 
 class BadInput(Exception):
@@ -30,34 +31,49 @@ def _prepare_run_dir(run_dir: Path, overwrite: bool, is_root: bool) -> None:
         run_dir.mkdir(parents=True, exist_ok=True)
 
 
-def cmd_run(args) -> int:
-    from .config import ConfigError, load_config
-    from .engine.session import mpi_world
-    from .fragments import PatternError
+def check_templates(driver, comm) -> None:
+    """Every input the run will send, checked before anything runs: placeholders (render)
+    and, with a throwaway LAMMPS instance, command and style names, named by template:line."""
+    from .engine.lammps import LammpsEngine
     from .templates import TemplateError
+    rendered = driver.protocol.rendered_inputs()
+    with LammpsEngine(None, comm) as lmp:
+        problems = [p for r in rendered.values() for p in lmp.check_input(r)]
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise TemplateError(problems[0] + more)
 
-    from .config import to_toml
-    from .protocol.oedometer import CheckpointError, read_checkpoint
+
+def cmd_run(args) -> int:
+    from .config import ConfigError, load_config, to_toml
+    from .engine import EngineError, mpi_world
+    from .fragments import PatternError
+    from .run import CheckpointError, RunFailed, make_driver, read_checkpoint, run_is_complete
+    from .templates import TemplateError
 
     comm = mpi_world()
     is_root = comm is None or comm.Get_rank() == 0
+    say = (lambda msg: print(msg, file=sys.stderr)) if is_root else (lambda msg: None)
     start_from = None
+    run_dir = None
     try:
         cfg = load_config(args.config)
-        if is_root:
-            for note in cfg.notes:
-                print(f"pycrush: note: {note}", file=sys.stderr)
+        for note in cfg.notes:
+            say(f"pycrush: note: {note}")
         run_dir = Path(args.output) if args.output else cfg.run_dir()
-        test = _make_test(cfg, run_dir, comm, progress=not args.quiet)
-        test.render_all()   # template errors before anything is written
+        driver = make_driver(cfg, run_dir, comm, progress=not args.quiet)
+        stages = driver.protocol.stages
+        if args.stop_after is not None and args.stop_after not in stages:
+            raise BadInput(f"--stop-after {args.stop_after}: the {cfg.protocol.name} protocol has "
+                           f"the stages {', '.join(stages)}")
+        check_templates(driver, comm)   # template errors before anything is written
         if args.resume:
-            state = read_checkpoint(run_dir)
+            read_checkpoint(run_dir)
             saved = (run_dir / "config.toml").read_text() if (run_dir / "config.toml").is_file() else ""
             if saved != to_toml(cfg):
                 raise BadInput(f"{args.config} differs from the configuration of {run_dir} "
                                f"(config.toml there); resume with that file")
-            if state["stage"] == "compress" and (run_dir / "summary.json").is_file() and \
-                    "compress" in json.loads((run_dir / "summary.json").read_text())["stages"]:
+            if run_is_complete(run_dir):
                 if is_root:
                     print(f"pycrush: {run_dir} is already complete")
                 return EXIT_OK
@@ -65,7 +81,7 @@ def cmd_run(args) -> int:
         else:
             if args.from_specimen:
                 state = read_checkpoint(args.from_specimen)
-                if state["stage"] != "consolidate":
+                if state["stage"] not in driver.protocol.checkpoint_after:
                     raise BadInput(f"--from-specimen {args.from_specimen}: its checkpoint is at stage "
                                    f"{state['stage']!r}, not a consolidated specimen")
                 start_from = Path(args.from_specimen)
@@ -73,31 +89,20 @@ def cmd_run(args) -> int:
         if comm is not None:
             comm.Barrier()
     except (ConfigError, TemplateError, PatternError, BadInput, CheckpointError) as exc:
-        if is_root:
-            print(f"pycrush: error: {exc}", file=sys.stderr)
+        say(f"pycrush: error: {exc}")
         return EXIT_BAD_INPUT
-    from .engine import EngineError
-    from .protocol.oedometer import RunFailed
     try:
-        summary = test.run(stop_after=args.stop_after, start_from=start_from)
+        summary = driver.run(stop_after=args.stop_after, start_from=start_from)
     except (EngineError, RunFailed) as exc:
-        if is_root:
-            print(f"pycrush: run failed: {exc}\npycrush: files written so far are kept in {run_dir}",
-                  file=sys.stderr)
+        say(f"pycrush: run failed: {exc}\npycrush: files written so far are kept in {run_dir}")
         return EXIT_FAILED
     except KeyboardInterrupt:
-        if is_root:
-            print(f"\npycrush: interrupted; files written so far are kept in {run_dir}",
-                  file=sys.stderr)
-        return EXIT_FAILED
+        say(f"\npycrush: interrupted; files written so far are kept in {run_dir} "
+            f"(continue with: pycrush run {args.config} -o {run_dir} --resume)")
+        return EXIT_INTERRUPTED
     if is_root:
         print(f"pycrush: run finished in {summary['wall_time']:.1f} s; results in {run_dir}")
     return EXIT_OK
-
-
-def _make_test(cfg, run_dir, comm, progress):
-    from .protocol.oedometer import OedometerTest
-    return OedometerTest(cfg, run_dir, comm=comm, progress=progress)
 
 
 def cmd_fragments(args) -> int:
@@ -174,18 +179,20 @@ def cmd_study(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pycrush", description=__doc__.split("\n")[0] + "\n\n" +
-                                "Exit codes: 0 success, 1 simulation failed, 2 bad input.",
+                                "Exit codes: 0 success, 1 simulation failed, 2 bad input, 130 interrupted.",
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="prepare, consolidate and compress one specimen",
-                       description="Run the oedometer test of CONFIG: prepare (radius expansion), "
-                                   "consolidate (servo plates), compress (1D), writing a run folder. "
-                                   "Under MPI: mpiexec -n N pycrush run CONFIG.")
+    r = sub.add_parser("run", help="run the test protocol of CONFIG into a run folder",
+                       description="Run the test of CONFIG ([protocol].name): the oedometer "
+                                   "(prepare by radius expansion, consolidate with servo walls, "
+                                   "compress in 1D) or single_grain (grains crushed one at a time "
+                                   "between plates), writing a run folder. Under MPI: "
+                                   "mpiexec -n N pycrush run CONFIG.")
     r.add_argument("config", help="TOML run configuration (see inputs/)")
     r.add_argument("--output", "-o", help="run folder (default: [run].output or runs/<name>)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
-    r.add_argument("--stop-after", choices=("prepare", "consolidate", "compress"),
-                   help="stop after this stage")
+    r.add_argument("--stop-after", metavar="STAGE",
+                   help="stop after this stage (oedometer: prepare, consolidate, compress)")
     r.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     r.add_argument("--resume", action="store_true",
                    help="continue the run in the run folder from its last checkpoint (a snapshot)")

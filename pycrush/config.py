@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import tomli_w
+
 
 class ConfigError(ValueError):
     """Invalid configuration: the message is one line naming the key and allowed values."""
@@ -204,6 +206,28 @@ class BreakageSection:
         return 1e9 * self.grain_youngs_modulus_gpa
 
 
+@dataclass(frozen=True)
+class ProtocolSection:
+    """``[protocol]``: ``name`` picks the test (pycrush.protocols); every other key is one of
+    that protocol's own ``Parameters`` (declared in its module, validated like every key)."""
+    name: str = "oedometer"
+    params: Any = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, **(dataclasses.asdict(self.params) if self.params else {})}
+
+
+def _protocol_section(values: dict[str, Any]) -> ProtocolSection:
+    from .protocols import PROTOCOLS     # lazily: protocols import this module
+    values = dict(values)
+    name = values.pop("name", "oedometer")
+    if name not in PROTOCOLS:
+        raise ConfigError(f"[protocol].name = {name!r}: must be one of "
+                          f"{', '.join(repr(n) for n in PROTOCOLS)}")
+    params = build_section("protocol", values, {"protocol": PROTOCOLS[name].Parameters})
+    return ProtocolSection(name=name, params=params)
+
+
 SECTIONS = {
     "run": RunSection,
     "specimen": SpecimenSection,
@@ -213,6 +237,7 @@ SECTIONS = {
     "numerics": NumericsSection,
     "breakage": BreakageSection,
 }
+TABLES = (*SECTIONS, "protocol")
 
 
 @dataclass(frozen=True)
@@ -224,6 +249,7 @@ class Config:
     compression: CompressionSection = CompressionSection()
     numerics: NumericsSection = NumericsSection()
     breakage: BreakageSection = BreakageSection()
+    protocol: ProtocolSection = ProtocolSection()
     source: str = ""  # path of the TOML file it came from, "" if built in code
     notes: tuple[str, ...] = ()  # e.g. preset values the file overrides (the CLI prints them)
 
@@ -236,7 +262,9 @@ class Config:
         return Path(self.run.output or f"runs/{self.run.name}")
 
     def as_dict(self) -> dict[str, dict[str, Any]]:
-        return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+        out = {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+        out["protocol"] = self.protocol.as_dict()
+        return out
 
 
 def _describe(f: dataclasses.Field) -> str:
@@ -319,12 +347,12 @@ def _check_consistency(cfg: Config) -> None:
     c = cfg.compression
     # quasi-static loading: inertial number I = strain rate x d x sqrt(rho / p) at the
     # consolidation stress (the lowest stress of the loading) must stay below 1e-2
+    from .mechanics import inertial_number
     d_mean = 0.5 * (s.d_min + s.d_max)
-    rate = 2.0 * c.plate_speed / s.height
     # (with the scaled density: mass scaling slows the grains' response like a faster loading)
     rho = cfg.simulation_density
-    i_num = rate * d_mean * math.sqrt(rho / cfg.consolidation.stress)
-    if i_num > 1e-2:
+    i_num = inertial_number(2.0 * c.plate_speed / s.height, d_mean, rho, cfg.consolidation.stress)
+    if cfg.protocol.name == "oedometer" and i_num > 1e-2:
         v_max = 1e-2 / (2.0 / s.height * d_mean * math.sqrt(rho / cfg.consolidation.stress))
         scaled = (f" with [numerics].density_scaling = {cfg.numerics.density_scaling:g}"
                   if cfg.numerics.density_scaling != 1.0 else "")
@@ -396,13 +424,14 @@ def _resolve_paths(data: dict[str, Any], base: Path | None) -> dict[str, Any]:
 def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
     """Validate a nested dict (as parsed from TOML) into a :class:`Config`."""
     for name, values in data.items():
-        if name not in SECTIONS:
-            raise ConfigError(f"[{name}]: unknown section; allowed sections: {', '.join(SECTIONS)}")
+        if name not in TABLES:
+            raise ConfigError(f"[{name}]: unknown section; allowed sections: {', '.join(TABLES)}")
         if not isinstance(values, dict):
             raise ConfigError(f"[{name}]: must be a table of keys, got {values!r}")
     data, notes = apply_preset(data)
     data = _resolve_paths(data, Path(source).parent if source else None)
     sections = {name: build_section(name, data.get(name, {})) for name in SECTIONS}
+    sections["protocol"] = _protocol_section(data.get("protocol", {}))
     if sections["numerics"].timestep_safety > SAFETY_ACCURATE:
         notes += (f"[numerics].timestep_safety = {sections['numerics'].timestep_safety:g} is above "
                   f"{SAFETY_ACCURATE:g}: stable, but on the small sample 0.5 gave a 20-40 % softer "
@@ -434,15 +463,4 @@ def load_config(path: str | Path) -> Config:
 
 def to_toml(cfg: Config) -> str:
     """The resolved configuration as TOML (every key, defaults included) for the run folder."""
-    lines = []
-    for name, values in cfg.as_dict().items():
-        lines.append(f"[{name}]")
-        for k, v in values.items():
-            if isinstance(v, bool):
-                lines.append(f"{k} = {'true' if v else 'false'}")
-            elif isinstance(v, str):
-                lines.append(f"{k} = {v!r}".replace("'", '"'))
-            else:
-                lines.append(f"{k} = {v!r}")
-        lines.append("")
-    return "\n".join(lines)
+    return tomli_w.dumps(cfg.as_dict())

@@ -16,6 +16,21 @@ def rayleigh_timestep(radius, density: float, shear_modulus: float, poisson_rati
         0.1631 * poisson_ratio + 0.8766)
 
 
+def effective_modulus(youngs_modulus: float, poisson_ratio: float) -> float:
+    """E* of two bodies of the same material: 1/E* = 2 (1 - nu^2) / E  [Pa]."""
+    return youngs_modulus / (2.0 * (1.0 - poisson_ratio ** 2))
+
+
+def effective_radius(r1, r2):
+    """R* = 1 / (1/r1 + 1/r2) [m]; r2 = inf is a flat wall (R* = r1), r2 = -Rc the concave
+    inside of a cylinder or sphere of radius Rc (R* = r1 Rc / (Rc - r1))."""
+    r1 = np.asarray(r1, float)
+    r2 = np.asarray(r2, float)
+    flat = np.isinf(r2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(flat, r1, r1 * r2 / np.where(flat, 1.0, r1 + r2))
+
+
 def cylinder_volume(radius: float, height: float) -> float:
     """pi R^2 H  [m^3]."""
     return float(np.pi * radius ** 2 * height)
@@ -114,9 +129,8 @@ def hertz_history_coefficients(shear_modulus: float, poisson_ratio: float, resti
 
 def hertz_elastic_energy(force, r_star, youngs_modulus: float, poisson_ratio: float) -> float:
     """Elastic energy stored in Hertz contacts [J]: sum of 2/5 F delta, with the overlap
-    delta = (F / (4/3 E* sqrt(R*)))^(2/3) and E* = E / (2 (1 - nu^2)) (equal materials; a
-    flat wall of the same material has R* = R)."""
+    delta = (F / (4/3 E* sqrt(R*)))^(2/3) (equal materials; pass R* of each contact)."""
     f = np.asarray(force, float)
-    e_star = youngs_modulus / (2.0 * (1.0 - poisson_ratio ** 2))
+    e_star = effective_modulus(youngs_modulus, poisson_ratio)
     delta = (np.clip(f, 0.0, None) / (4.0 / 3.0 * e_star * np.sqrt(np.asarray(r_star, float)))) ** (2.0 / 3.0)
     return float(np.sum(0.4 * f * delta))

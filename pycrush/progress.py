@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 
 def _fmt_seconds(s: float) -> str:
@@ -17,35 +18,58 @@ class Progress:
     """Progress of one stage: ``update(fraction, **fields)`` redraws at most every 0.5 s.
 
     On a terminal the line is redrawn in place; otherwise (CI, log files) a line is printed
-    every ``every_s`` seconds so logs stay readable.
+    every ``every_s`` seconds so logs stay readable. The bar never moves backwards. The ETA
+    comes from the *recent* rate (the last quarter of the elapsed time, at least 20 s): a
+    breaking run slows down as its particles multiply, so the average rate since the start
+    would promise far too early an end.
     """
 
     def __init__(self, stage: str, enabled: bool = True, stream=None, every_s: float = 10.0,
-                 label: str = ""):
+                 label: str = "", clock=time.monotonic):
         self.stage = stage
         self.label = f"{label}: " if label else ""
         self.enabled = enabled
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.every_s = 0.5 if self.tty else every_s
-        self.t0 = time.monotonic()
+        self.clock = clock
+        self.t0 = clock()
         self._last = -1e9
         self._line = ""
+        self.fraction = 0.0
+        self._samples: deque[tuple[float, float]] = deque([(self.t0, 0.0)])
+
+    def start_fraction(self, fraction: float) -> None:
+        """A resumed stage starts part-way: its ETA counts from there."""
+        self.fraction = max(0.0, min(fraction, 1.0))
+        self._samples = deque([(self.clock(), self.fraction)])
+
+    def eta(self, now: float) -> float:
+        elapsed = now - self.t0
+        window = max(20.0, 0.25 * elapsed)
+        while len(self._samples) > 2 and self._samples[1][0] < now - window:
+            self._samples.popleft()
+        t_old, f_old = self._samples[0]
+        rate = (self.fraction - f_old) / (now - t_old) if now > t_old else 0.0
+        return (1.0 - self.fraction) / rate if rate > 0 else float("nan")
 
     def update(self, fraction: float, force: bool = False, **fields) -> None:
         if not self.enabled:
             return
-        now = time.monotonic()
+        self.fraction = max(self.fraction, min(max(fraction, 0.0), 1.0))
+        now = self.clock()
+        self._samples.append((now, self.fraction))
+        if len(self._samples) > 2000:       # thin out: the rate needs few samples
+            self._samples = deque(list(self._samples)[::2])
         if not force and now - self._last < self.every_s:
             return
         self._last = now
-        elapsed = now - self.t0
-        eta = elapsed * (1 - fraction) / fraction if fraction > 1e-6 else float("nan")
         width = 20
-        filled = int(round(width * min(max(fraction, 0.0), 1.0)))
+        filled = int(round(width * self.fraction))
         bar = "#" * filled + "-" * (width - filled)
         extra = " | ".join(f"{k} {v}" for k, v in fields.items())
-        line = f"{self.label}[{self.stage:<11}] [{bar}] {100 * fraction:5.1f}% | {extra} | ETA {_fmt_seconds(eta)}"
+        line = (f"{self.label}[{self.stage:<11}] [{bar}] {100 * self.fraction:5.1f}% | {extra} | "
+                f"ETA {_fmt_seconds(self.eta(now))}")
         if self.tty:
             self.stream.write("\r" + line.ljust(len(self._line)))
         else:
@@ -58,5 +82,5 @@ class Progress:
             return
         if self.tty:
             self.stream.write("\r" + " " * len(self._line) + "\r")
-        self.stream.write(f"{self.label}[{self.stage:<11}] {message} ({_fmt_seconds(time.monotonic() - self.t0)})\n")
+        self.stream.write(f"{self.label}[{self.stage:<11}] {message} ({_fmt_seconds(self.clock() - self.t0)})\n")
         self.stream.flush()

@@ -1,19 +1,29 @@
 """Numpy-only containers for particles and contacts (SI units), shared by engine and analysis.
 
-Wall contacts are rows of :class:`ContactTable` whose ``id2`` is a negative wall code
-(:data:`WALL_CODES`), so every measurement sees particle-particle and particle-wall
-contacts through one table.
+Wall contacts are rows of :class:`ContactTable` whose ``id2`` is a negative wall code, so
+every measurement sees particle-particle and particle-wall contacts through one table. The
+codes are the data model's (they are written into every contact file): a container names
+its walls with them.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Mapping
 
 import numpy as np
 
-#: id2 of a contact with a wall.
+#: id2 of a contact with a wall (contact files, event logs).
 WALL_BOTTOM, WALL_TOP, WALL_SIDE = -1, -2, -3
-WALL_CODES = {"bottom": WALL_BOTTOM, "top": WALL_TOP, "side": WALL_SIDE}
-WALL_NAMES = {v: k for k, v in WALL_CODES.items()}
+
+#: Per-atom values pycrush keeps besides position, velocity, radius and mass: field of
+#: :class:`ParticleState` -> (LAMMPS per-atom name, dtype). The engine reads and writes
+#: exactly these; templates/state.lmp declares them (fix property/atom).
+PARTICLE_PROPERTIES: dict[str, tuple[str, type]] = {
+    "generation": ("i_generation", np.int64),
+    "parent": ("i_parent", np.int64),
+    "strength": ("d_strength", np.float64),
+    "growing": ("i_growing", np.int64),
+}
 
 
 @dataclass
@@ -49,7 +59,26 @@ class ParticleState:
 
     def sorted(self) -> "ParticleState":
         order = np.argsort(self.id, kind="stable")
-        return ParticleState(**{k: v[order] for k, v in self.__dict__.items()})
+        return self.take(order)
+
+    def take(self, rows) -> "ParticleState":
+        """The particles at ``rows`` (indices or a boolean mask), every field alike."""
+        return ParticleState(**{f.name: getattr(self, f.name)[rows] for f in fields(self)})
+
+    def rows(self, ids) -> np.ndarray:
+        """Row of each id (ids must all be present; the state is sorted by id)."""
+        ids = np.asarray(ids, np.int64)
+        k = np.searchsorted(self.id, ids)
+        if len(ids) and (np.any(k >= len(self.id)) or np.any(self.id[np.minimum(k, len(self.id) - 1)] != ids)):
+            missing = ids[(k >= len(self.id)) | (self.id[np.minimum(k, len(self.id) - 1)] != ids)]
+            raise KeyError(f"particle id {int(missing[0])} is not in this particle state")
+        return k
+
+    @classmethod
+    def empty(cls) -> "ParticleState":
+        z3, z = np.zeros((0, 3)), np.zeros(0)
+        zi = np.zeros(0, np.int64)
+        return cls(zi, z3, z3.copy(), z3.copy(), z, z.copy(), zi, zi.copy(), z.copy(), zi.copy())
 
 
 @dataclass
@@ -59,7 +88,7 @@ class ContactTable:
     Attributes
     ----------
     id1 : (M,) int64        particle id
-    id2 : (M,) int64        other particle id, or a negative wall code (WALL_CODES)
+    id2 : (M,) int64        other particle id, or a negative wall code
     normal_force : (M,) float64   [N], >= 0 (compressive)
     normal : (M, 3) float64       unit normal pointing from the other body to particle id1
     point : (M, 3) float64        contact point [m] (middle of the overlap); the branch vector
@@ -89,6 +118,58 @@ class ContactTable:
         return cls(*(np.concatenate([getattr(t, k) for t in tables])
                      for k in cls.FIELDS))
 
-    @property
-    def is_wall(self) -> np.ndarray:
-        return self.id2 < 0
+
+@dataclass
+class ContactEnds:
+    """Contacts seen from each particle: one row per (particle, contact).
+
+    A particle-particle contact gives two rows (one from each side, each with its own radius,
+    strength and partner), a wall contact one. ``r_other`` is the partner's radius of
+    curvature [m]: the other particle's radius, ``inf`` for a flat wall, ``-Rc`` for the
+    concave inside of a cylinder of radius Rc, so that R* = 1 / (1/R + 1/r_other) for all.
+    ``owned``: the particle belongs to this MPI rank (sums over ranks count each end once).
+    """
+    pid: np.ndarray
+    other: np.ndarray
+    force: np.ndarray
+    r_particle: np.ndarray
+    r_other: np.ndarray
+    strength: np.ndarray
+    growing: np.ndarray
+    parent: np.ndarray
+    parent_other: np.ndarray
+    owned: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.pid)
+
+
+def contact_ends(contacts: ContactTable, particles: ParticleState,
+                 wall_curvature: Mapping[int, float], owned: np.ndarray | None = None) -> ContactEnds:
+    """Both ends of every contact, with what the breakage criterion needs of each particle.
+
+    ``particles`` must hold every id that appears in ``contacts`` (a rank's own and ghost
+    atoms, or everything); ``wall_curvature`` maps each wall code to its radius of curvature
+    seen from inside (``inf`` flat, ``-Rc`` concave); ``owned`` (per row of ``particles``):
+    which particles this rank owns (default all).
+    """
+    pair = contacts.id2 >= 0
+    k1 = particles.rows(contacts.id1)
+    k2 = particles.rows(contacts.id2[pair])
+    own = np.ones(len(particles), bool) if owned is None else np.asarray(owned, bool)
+    walls = contacts.id2[~pair]
+    unknown = set(np.unique(walls).tolist()) - set(wall_curvature)
+    if unknown:
+        raise KeyError(f"contact with wall code {sorted(unknown)[0]}, which the container does not name")
+    r_wall = np.array([wall_curvature[int(c)] for c in walls], float)
+    ka = np.concatenate([k1[pair], k2, k1[~pair]])
+    other = np.concatenate([contacts.id2[pair], contacts.id1[pair], walls])
+    r_other = np.concatenate([particles.radius[k2], particles.radius[k1[pair]], r_wall])
+    parent_other = np.concatenate([particles.parent[k2], particles.parent[k1[pair]],
+                                   np.zeros(len(walls), np.int64)])
+    force = np.concatenate([contacts.normal_force[pair], contacts.normal_force[pair],
+                            contacts.normal_force[~pair]])
+    return ContactEnds(pid=particles.id[ka], other=other.astype(np.int64), force=force,
+                       r_particle=particles.radius[ka], r_other=r_other,
+                       strength=particles.strength[ka], growing=particles.growing[ka],
+                       parent=particles.parent[ka], parent_other=parent_other, owned=own[ka])

@@ -29,6 +29,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from .config import Config, ConfigError, config_from_dict, to_toml
+from .run.checkpoint import run_is_complete
 
 STUDY_KEYS = {"configurations"}
 
@@ -77,11 +78,6 @@ def _last_progress(log: Path) -> str:
     return lines[-1].strip()[:150] if lines else "starting"
 
 
-def _complete(run_dir: Path) -> bool:
-    s = run_dir / "summary.json"
-    return s.is_file() and "compress" in json.loads(s.read_text()).get("stages", {})
-
-
 def run_study(study_file: str | Path, jobs: int = 1, mpi: int = 1, resume: bool = False,
               output: str | Path | None = None, overwrite: bool = False, quiet: bool = False) -> dict:
     cfg, confs = load_study(study_file)
@@ -114,7 +110,7 @@ def run_study(study_file: str | Path, jobs: int = 1, mpi: int = 1, resume: bool 
         name = f"config_{n}"
         toml = study_dir / f"{name}.toml"
         run_dir = study_dir / name
-        if resume and _complete(run_dir):
+        if resume and run_is_complete(run_dir):
             return n, 0
         if resume and (run_dir / "checkpoint.json").is_file() and \
                 json.loads((run_dir / "checkpoint.json").read_text())["stage"] == "compress":

@@ -10,14 +10,16 @@ Since a depends on F, the inequality has a closed form: F^(1/3) >= sigma pi (3 R
 
 and the ratio F / F_lim >= 1 is the criterion. E* is the *grain* modulus that sets the real
 contact area (1/E* = 2 (1 - nu^2)/E for like materials), kept separate from the softened DEM
-contact stiffness (see docs/breakage.md for why). R* per contact:
-
-- particle-particle: R1 R2 / (R1 + R2)
-- flat plate:        R
-- side wall (concave, radius Rc, the particle inside): 1/R* = 1/R - 1/Rc, R* = R Rc / (Rc - R)
+contact stiffness (see docs/breakage.md for why). R* = 1/(1/R + 1/r_other) per contact end:
+the other particle's radius, a flat plate (R* = R), or the concave side wall (r_other = -Rc,
+R* = R Rc / (Rc - R)); the container supplies the walls' curvature.
 
 With ``area_radius = "particle"`` every contact uses the particle's own radius R instead
 (the convention of a grain crushed between platens).
+
+A criterion is a class with ``assess(ends)`` and ``force_floor(particles)`` (a lower bound
+of the limit force of every particle that may break, for the pre-screen): a new criterion
+is a new class here, registered in :data:`CRITERIA`.
 """
 from __future__ import annotations
 
@@ -25,14 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..state import WALL_SIDE
+from ..mechanics import effective_modulus, effective_radius  # noqa: F401 - re-exported
+from ..state import ContactEnds, ParticleState
 
 AREA_RADIUS = ("contact", "particle")
-
-
-def effective_modulus(youngs_modulus: float, poisson_ratio: float) -> float:
-    """E* for two bodies of the same material: E / (2 (1 - nu^2))  [Pa]."""
-    return youngs_modulus / (2.0 * (1.0 - poisson_ratio ** 2))
 
 
 def hertz_contact_radius(force, r_star, e_star):
@@ -43,25 +41,6 @@ def hertz_contact_radius(force, r_star, e_star):
 def limit_force(strength, r_star, e_star):
     """F_lim = (9 pi^3/16) sigma^3 R*^2 / E*^2 [N]: the force at which F = sigma pi a(F)^2."""
     return 9.0 * np.pi ** 3 / 16.0 * np.asarray(strength) ** 3 * np.asarray(r_star) ** 2 / e_star ** 2
-
-
-def effective_radius(r_particle, r_other, other_id, cylinder_radius: float,
-                     area_radius: str = "contact"):
-    """R* of each contact seen from the particle of radius ``r_particle``.
-
-    r_other is ignored for walls (other_id < 0): plates give R, the side wall R Rc/(Rc - R).
-    """
-    r = np.asarray(r_particle, float)
-    if area_radius == "particle":
-        return r.copy()
-    if area_radius != "contact":
-        raise ValueError(f"area_radius must be one of {AREA_RADIUS}")
-    other_id = np.asarray(other_id)
-    ro = np.asarray(r_other, float)
-    out = np.where(other_id >= 0, r * ro / np.where(other_id >= 0, r + ro, 1.0), r)
-    side = other_id == WALL_SIDE
-    out = np.where(side, r * cylinder_radius / (cylinder_radius - r), out)
-    return out
 
 
 @dataclass
@@ -78,36 +57,75 @@ class Assessment:
     def breaking(self) -> np.ndarray:
         return self.eligible & (self.ratio >= 1.0)
 
+    @classmethod
+    def empty(cls) -> "Assessment":
+        z = np.zeros(0)
+        return cls(np.zeros(0, np.int64), z, z, z, np.zeros(0, np.int64), np.zeros(0, bool))
 
-def assess(pid, other, force, r_particle, r_other, strength, growing, *,
-           e_star: float, cylinder_radius: float, d_limit: float,
-           area_radius: str = "contact") -> Assessment:
-    """Evaluate the criterion on contact *ends*: one row per (particle, contact).
 
-    A particle-particle contact enters twice (once from each side, each with its own
-    strength and R*); a wall contact once. Rows of particles that may not break (growing
-    fragments, d < d_limit) are still assessed, and flagged not eligible.
+def worst_per_particle(pid, ratio) -> np.ndarray:
+    """Row of each particle's largest ratio (one row per distinct pid, sorted by pid)."""
+    pid = np.asarray(pid)
+    order = np.lexsort((ratio, pid))
+    last = np.r_[pid[order][1:] != pid[order][:-1], True]
+    return order[last]
+
+
+class RussellWood:
+    """F >= sigma_lim(d) pi a^2 with a Hertz contact radius (Russell & Wood 2009).
 
     Parameters
     ----------
-    pid, other : (k,) ids of the particle and of the other body (wall code if < 0)
-    force : (k,) normal force [N] (negative values count as 0)
-    r_particle, r_other : (k,) radii [m] (r_other unused for walls)
-    strength : (k,) strength of the particle [Pa]; growing : (k,) 1 while growing
+    e_star : grain modulus E* in the contact area [Pa].
+    d_limit : comminution limit: smaller particles never break [m].
+    area_radius : "particle" (R of the particle at every contact) or "contact" (R*).
     """
-    pid = np.asarray(pid, np.int64)
-    if len(pid) == 0:
-        z = np.zeros(0)
-        return Assessment(np.zeros(0, np.int64), z, z, z, np.zeros(0, np.int64), np.zeros(0, bool))
-    force = np.maximum(np.asarray(force, float), 0.0)
-    r_star = effective_radius(r_particle, r_other, other, cylinder_radius, area_radius)
-    strength = np.asarray(strength, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f_lim = np.where(strength > 0, limit_force(strength, r_star, e_star), np.inf)
-        ratio = np.where(np.isfinite(f_lim), force / f_lim, 0.0)
-    # worst row per particle: sort by (pid, ratio) and keep the last of each pid
-    order = np.lexsort((ratio, pid))
-    last = np.r_[pid[order][1:] != pid[order][:-1], True]
-    sel = order[last]
-    eligible = (np.asarray(growing)[sel] == 0) & (2.0 * np.asarray(r_particle)[sel] >= d_limit)
-    return Assessment(pid[sel], ratio[sel], force[sel], f_lim[sel], np.asarray(other)[sel], eligible)
+    name = "russell_wood"
+
+    def __init__(self, e_star: float, d_limit: float, area_radius: str = "particle"):
+        if area_radius not in AREA_RADIUS:
+            raise ValueError(f"area_radius must be one of {AREA_RADIUS}")
+        self.e_star, self.d_limit, self.area_radius = e_star, d_limit, area_radius
+
+    def r_star(self, r_particle, r_other):
+        r = np.asarray(r_particle, float)
+        return r.copy() if self.area_radius == "particle" else effective_radius(r, r_other)
+
+    def assess(self, ends: ContactEnds, ignore: np.ndarray | None = None) -> Assessment:
+        """Evaluate the criterion on contact ends (pycrush.state.contact_ends).
+
+        Rows of particles that may not break (growing fragments, d < d_limit) are assessed
+        and flagged not eligible; ``ignore`` (per end) drops contacts from F_max.
+        """
+        if ignore is not None and np.any(ignore):
+            keep = ~np.asarray(ignore, bool)
+            ends = ContactEnds(**{k: v[keep] for k, v in ends.__dict__.items()})
+        if len(ends) == 0:
+            return Assessment.empty()
+        force = np.maximum(np.asarray(ends.force, float), 0.0)
+        strength = np.asarray(ends.strength, float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f_lim = np.where(strength > 0, limit_force(strength, self.r_star(ends.r_particle, ends.r_other),
+                                                       self.e_star), np.inf)
+            ratio = np.where(np.isfinite(f_lim), force / f_lim, 0.0)
+        sel = worst_per_particle(ends.pid, ratio)
+        eligible = (np.asarray(ends.growing)[sel] == 0) & \
+            (2.0 * np.asarray(ends.r_particle)[sel] >= self.d_limit)
+        return Assessment(np.asarray(ends.pid, np.int64)[sel], ratio[sel], force[sel], f_lim[sel],
+                          np.asarray(ends.other)[sel], eligible)
+
+    def force_floor(self, particles: ParticleState) -> float:
+        """A lower bound of F_lim over every particle that may break [N]: no contact force
+        below it can break anything (the pre-screen). Any contact's R* is >= R r_min /
+        (R + r_min) with the smallest partner (plates give R, the concave side wall more)."""
+        p = particles
+        ok = (p.growing == 0) & (2 * p.radius >= self.d_limit) & (p.strength > 0)
+        if not ok.any():
+            return np.inf
+        r = p.radius[ok]
+        if self.area_radius == "contact":
+            r = r * p.radius.min() / (r + p.radius.min())
+        return float(np.min(limit_force(p.strength[ok], r, self.e_star)))
+
+
+CRITERIA = {"russell_wood": RussellWood}

@@ -63,45 +63,10 @@ def ramp_radius(radius_start, radius_final, age_steps, ramp_steps: int):
     return radius_start + (radius_final - radius_start) * f
 
 
-def fit_in_container(centre, radius, cylinder_radius: float, z_bottom: float, z_top: float):
-    """For each parent pressed into a wall: the largest sphere inside both the parent and the
-    container, as (new centre, contraction factor k <= 1).
-
-    A parent pressed into a wall overlaps it by delta; its Apollonian fragments near that
-    wall would start inside the wall, where a region wall exerts no force if the centre is
-    beyond it (they escape), and moving single fragments inwards pushes them into their
-    neighbours (an overlap the ramp never asked for: on a grain crushed between the plates
-    it gave the fragments ~10x the growth work as kinetic energy). Contracting the whole
-    pattern by k about the new centre keeps every fragment clear of its neighbours and of
-    the walls; the fragments then start at k x their inscribed radii and ramp to the same
-    final radii (mass is unchanged). Parents clear of every wall keep k = 1.
-
-    Per parent: along z the admissible range is [max(z - R, z_bottom), min(z + R, z_top)],
-    radially [rho - R, min(rho + R, cylinder_radius)]; the new centre is at the middle of
-    both, and R' = min(half of each range, R - |shift|) (the last keeps it inside the parent).
-    """
-    c = np.atleast_2d(np.asarray(centre, float))
-    r = np.asarray(radius, float)
-    rho = np.hypot(c[:, 0], c[:, 1])
-    lo = np.maximum(c[:, 2] - r, z_bottom)
-    hi = np.minimum(c[:, 2] + r, z_top)
-    outer = np.minimum(rho + r, cylinder_radius)
-    dz = 0.5 * (lo + hi) - c[:, 2]
-    drho = 0.5 * ((rho - r) + outer) - rho
-    r_new = np.minimum.reduce([0.5 * (hi - lo), 0.5 * (outer - (rho - r)), r - np.hypot(dz, drho)])
-    k = np.clip(r_new / r, 0.0, 1.0)
-    unit = np.where(rho[:, None] > 0, c[:, :2] / np.where(rho > 0, rho, 1.0)[:, None], 0.0)
-    new = c.copy()
-    new[:, :2] += drho[:, None] * unit
-    new[:, 2] += dz
-    inside = k >= 1.0            # clear of every wall
-    new[inside], k[inside] = c[inside], 1.0
-    return new, k
-
-
 def contract_fragments(plan: ReplacementPlan, parent_centre, new_centre, k) -> np.ndarray:
     """Move each parent's fragments into its contracted sphere (in place); returns the mask
-    of fragments whose parent was contracted."""
+    of fragments whose parent was contracted. ``new_centre``, ``k``: the container's
+    ``fit_inside`` of the parents (pycrush.protocols.container)."""
     parent_centre = np.asarray(parent_centre, float)
     order = {int(p): n for n, p in enumerate(plan.parent_id)}
     idx = np.array([order[int(p)] for p in plan.parent_of])

@@ -1,8 +1,9 @@
-"""BreakageController: the compression loop's breakage hook.
+"""The breakage hook: between chunks of a loading stage it (1) ramps up the radii of growing
+fragments, (2) every check interval evaluates the criterion and replaces broken particles,
+and (3) keeps the event and check logs and books the growth work.
 
-Between chunks it (1) ramps up the radii of growing fragments, (2) every
-``check_interval`` steps evaluates the criterion and replaces broken particles, and
-(3) keeps the event and check logs. It talks to LAMMPS only through the session API.
+It sees a :class:`pycrush.run.hooks.StageContext` (engine, container, clock, loading power,
+energy book) and nothing of the protocol, so every protocol shares it unchanged.
 
 MPI: each rank assesses its own contact ends (pair partners may be ghosts); only the
 candidates (id, ratio, force, limit, other) are exchanged, so communication grows with
@@ -16,8 +17,11 @@ import numpy as np
 
 from ..config import Config
 from ..fragments import load_pattern, study_configuration
-from .criterion import Assessment, assess, effective_modulus, limit_force
-from .replacement import contract_fragments, fit_in_container, plan_replacement, ramp_radius
+from ..mechanics import effective_modulus
+from ..run.hooks import Hook, StageContext
+from ..state import contact_ends
+from .criterion import CRITERIA, worst_per_particle
+from .replacement import contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
 EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
@@ -35,24 +39,30 @@ class DecisionMismatch(RuntimeError):
     """The ranks' breakage decision differs from the global assessment (a bug, never physics)."""
 
 
-class BreakageController:
+class BreakageHook(Hook):
+    name = "breakage"
+    units = {**EVENT_UNITS, **CHECK_UNITS}
+
     def __init__(self, cfg: Config):
         b = cfg.breakage
         self.cfg = cfg
         self.b = b
+        # a bad pattern file fails here, before any file is written
         self.fragments = load_pattern(b.pattern_file) if b.pattern_file \
             else study_configuration(b.configuration)
+        self.criterion = CRITERIA["russell_wood"](
+            effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio),
+            b.comminution_limit * cfg.specimen.d_min, b.area_radius)
         self.rng = np.random.default_rng(b.seed)
-        self.e_star = effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio)
-        self.d_limit = b.comminution_limit * cfg.specimen.d_min
         self.density = cfg.simulation_density
         self.events: list[dict] = []
         self.checks: list[dict] = []
         self.growing: list[dict] = []     # batches: ids, r0, r1, start step, check row
         self.ended: list[dict] = []       # batches whose ramp ended since the last check
-        self.growth_work = 0.0            # work done by fragment growth so far [J]
         self.steps_since_check = 0
-        self.warnings: list[str] = []
+        self.next_id = 1
+        self.mass_min = self.mass_total0 = self.radius_min0 = 0.0
+        self._floor: float | None = None  # the criterion's force floor, until particles change
 
     # ------------------------------------------------------------- strength
     def strengths(self, diameter: np.ndarray) -> np.ndarray:
@@ -61,16 +71,19 @@ class BreakageController:
                                   b.strength_distribution, self.rng)
 
     # ------------------------------------------------------------- hook API
-    def setup(self, test) -> None:
-        session = test.session
-        p = session.particles()
-        session.set_per_atom(p.id, strength=self.strengths(2 * p.radius))
+    def begin(self, ctx: StageContext) -> None:
+        """A loading stage starts: every particle gets its strength; nothing grows yet."""
+        engine = ctx.engine
+        self.growing, self.ended, self.steps_since_check = [], [], 0
+        self._floor = None
+        p = engine.particles()
+        engine.set_per_atom(p.id, strength=self.strengths(2 * p.radius))
         self.next_id = int(p.id.max()) + 1
         self.mass_min = float(p.mass.min())
         self.mass_total0 = float(p.mass.sum())
         self.radius_min0 = self._mass_radius(self.mass_min)
 
-    def chunk_steps(self) -> int:
+    def steps_wanted(self, ctx: StageContext) -> int:
         """Steps to run before the next call: short while fragments grow."""
         to_check = max(1, self.b.check_interval - self.steps_since_check)
         if self.growing:
@@ -80,7 +93,7 @@ class BreakageController:
     def _mass_radius(self, mass: float) -> float:
         return float((3 * mass / (4 * np.pi * self.density)) ** (1 / 3))
 
-    def radius_min(self, test) -> float:
+    def radius_min(self, ctx: StageContext) -> float:
         """Radius that sets the time step: that of the lightest particle at nominal density.
 
         A growing fragment already carries its final mass, so its stiffness-to-mass ratio is
@@ -91,19 +104,17 @@ class BreakageController:
             return self.radius_min0
         return self._mass_radius(self.mass_min)
 
-    def after_chunk(self, test, steps: int) -> int:
+    def after_chunk(self, ctx: StageContext, steps: int) -> None:
         self.steps_since_check += steps
         if self.growing:
-            self._update_ramps(test)
+            self._update_ramps(ctx)
         if self.steps_since_check >= self.b.check_interval:
             self.steps_since_check = 0
-            return self._check(test)
-        return 0
+            ctx.counters["events"] += self._check(ctx)
 
     # ------------------------------------------------------------- ramps
-    def _update_ramps(self, test) -> None:
-        session = test.session
-        step = session.step
+    def _update_ramps(self, ctx: StageContext) -> None:
+        step = ctx.step
         still, ids, radii, finished = [], [], [], []
         for batch in self.growing:
             age = step - batch["start"]
@@ -118,13 +129,13 @@ class BreakageController:
                 self._floor = None     # the batch may break from now on
         # one call for every growing batch (one per batch cost 16 % of a breaking run)
         if ids:
-            session.set_per_atom(np.concatenate(ids), radius=np.concatenate(radii))
+            ctx.engine.set_per_atom(np.concatenate(ids), radius=np.concatenate(radii))
         if finished:
             done_ids = np.concatenate(finished)
-            session.set_per_atom(done_ids, growing=np.zeros(len(done_ids), np.int64))
+            ctx.engine.set_per_atom(done_ids, growing=np.zeros(len(done_ids), np.int64))
         self.growing = still
 
-    def _growth_increment(self, ends: dict) -> np.ndarray:
+    def _growth_increment(self, ends) -> np.ndarray:
         """This rank's growth work per batch since the last check [J] (growing, then ended).
 
         For every fragment: the radius gained since the last check times the sum of its normal
@@ -132,8 +143,8 @@ class BreakageController:
         over-estimates the work: a conservative energy budget. Only ends of particles this rank
         owns count, so the sum over ranks counts every contact end once."""
         batches = self.growing + self.ended
-        mine = ends["local"]
-        ids, force = ends["pid"][mine], ends["force"][mine]
+        mine = ends.owned
+        ids, force = ends.pid[mine], ends.force[mine]
         work = np.zeros(len(batches))
         for n, batch in enumerate(batches):
             r_set = batch.get("r_set", batch["r0"])
@@ -146,172 +157,120 @@ class BreakageController:
             work[n] = float(np.sum(dr * f_sum))
         return work
 
-    def _book_growth(self, work: np.ndarray) -> None:
+    def _book_growth(self, ctx: StageContext, work: np.ndarray) -> None:
         for batch, w in zip(self.growing + self.ended, work):
             batch["work"] = batch.get("work", 0.0) + float(w)
-        self.growth_work += float(np.sum(work))
+        ctx.energy.growth_work += float(np.sum(work))
 
-    def _evaluate_ended_ramps(self, test) -> None:
+    def _evaluate_ended_ramps(self, ctx: StageContext) -> None:
         """Kinetic energy after each ramp that ended since the last check, against the energy
-        fed in during that ramp: the plates' work over the ramp and the batch's growth work."""
+        fed in during that ramp: the walls' work over the ramp and the growth work."""
         if not self.ended:
             return
-        session = test.session
-        ke = session.kinetic_energy()
+        ke = ctx.engine.kinetic_energy()
+        wall_work = ctx.loading_power() * self.b.ramp_steps * ctx.dt
         for batch in self.ended:
             # the specimen's kinetic energy is global: compare it with everything fed in during
-            # this ramp, by the plates and by every batch growing meanwhile
-            growth = self.growth_work - batch.get("growth_before", 0.0)
-            bound = self.b.ramp_energy_factor * (self.ramp_work(test) + growth)
+            # this ramp, by the walls and by every batch growing meanwhile
+            growth = ctx.energy.growth_work - batch.get("growth_before", 0.0)
+            bound = self.b.ramp_energy_factor * (wall_work + growth)
             batch["check"]["ke_after_ramp"] = ke
             batch["check"]["ke_bound"] = bound
             if ke > bound:
-                msg = (f"step {session.step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
-                       f"above {self.b.ramp_energy_factor:g} x the energy fed in during the ramp "
-                       f"(plate work {self.ramp_work(test):.3g} J + growth work "
-                       f"{growth:.3g} J): the ramp may be too short "
-                       f"([breakage].ramp_steps = {self.b.ramp_steps})")
-                self.warnings.append(msg)
-                test.warn(msg)
+                ctx.warn(f"step {ctx.step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
+                         f"above {self.b.ramp_energy_factor:g} x the energy fed in during the ramp "
+                         f"(wall work {wall_work:.3g} J + growth work {growth:.3g} J): the ramp "
+                         f"may be too short ([breakage].ramp_steps = {self.b.ramp_steps})")
         self.ended = []
 
-    def ramp_work(self, test) -> float:
-        """Work the plates do on the specimen during one ramp [J]: sigma_v A (2 v) T_ramp.
-
-        Quasi-static loading means the specimen's kinetic energy stays small against the work
-        fed in; a ramp that leaves more kinetic energy than the loading supplies over the same
-        time dominates the dynamics (too short, or too large an expansion).
-        """
-        sb, st = test.plate_stresses()
-        return float(0.5 * (sb + st) * test.area * 2 * self.cfg.compression.plate_speed
-                     * self.b.ramp_steps * test.dt)
-
     # ------------------------------------------------------------- check
-    def assess_local(self, session, ends: dict | None = None) -> Assessment:
-        if ends is None:
-            ends = session.local_contact_ends()
-        return assess(ends["pid"], ends["other"], ends["force"], ends["r_particle"],
-                      ends["r_other"], ends["strength"], ends["growing"], e_star=self.e_star,
-                      cylinder_radius=self.cfg.specimen.radius, d_limit=self.d_limit,
-                      area_radius=self.b.area_radius)
+    def _ends(self, ctx: StageContext):
+        particles, owned, contacts = ctx.engine.local_view()
+        return contact_ends(contacts, particles, ctx.container.wall_curvature(), owned)
 
-    def assess_global(self, session) -> Assessment:
+    def assess_global(self, ctx: StageContext):
         """The same criterion on the gathered contact table (what one rank would decide)."""
-        p = session.particles()
-        c = session.contacts(p, refresh=False)    # the step the local assessment saw
-        k1 = np.searchsorted(p.id, c.id1)
-        pair = c.id2 >= 0
-        k2 = np.searchsorted(p.id, np.where(pair, c.id2, p.id[0]))
-        pid = np.concatenate([c.id1, c.id2[pair]])
-        other = np.concatenate([c.id2, c.id1[pair]])
-        force = np.concatenate([c.normal_force, c.normal_force[pair]])
-        ka = np.concatenate([k1, k2[pair]])
-        kb = np.concatenate([k2, k1[pair]])
-        r_other = np.where(other >= 0, p.radius[kb], 0.0)
-        return assess(pid, other, force, p.radius[ka], r_other, p.strength[ka], p.growing[ka],
-                      e_star=self.e_star, cylinder_radius=self.cfg.specimen.radius,
-                      d_limit=self.d_limit, area_radius=self.b.area_radius)
+        p = ctx.engine.particles()
+        return self.criterion.assess(contact_ends(ctx.engine.contacts(), p,
+                                                  ctx.container.wall_curvature()))
 
-    def _candidates(self, session) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-        ends = session.local_contact_ends()
-        a = self.assess_local(session, ends)
+    def _candidates(self, ctx: StageContext):
+        ends = self._ends(ctx)
+        a = self.criterion.assess(ends)
         br = a.breaking
         local = (a.id[br], a.ratio[br], a.force[br], a.force_limit[br], a.other[br])
         ratio_max = float(a.ratio[a.eligible].max()) if a.eligible.any() else 0.0
         work = self._growth_increment(ends)
-        parts = session.allgather((local, ratio_max, work))
+        parts = ctx.engine.allgather((local, ratio_max, work))
         ratio_max = max(p[1] for p in parts)
-        self._book_growth(np.sum([p[2] for p in parts], axis=0))
-        cat = [np.concatenate([p[0][k] for p in parts]) for k in range(5)]
-        ids, ratio, force, flim, other = cat
+        self._book_growth(ctx, np.sum([p[2] for p in parts], axis=0))
+        ids, ratio, force, flim, other = (np.concatenate([p[0][k] for p in parts]) for k in range(5))
         if len(ids) == 0:
             return ids, ratio, force, flim, other, ratio_max
         # one row per particle: the largest ratio over ranks (a pair may be seen on two)
-        order = np.lexsort((ratio, ids))
-        last = np.r_[ids[order][1:] != ids[order][:-1], True]
-        sel = order[last]
+        sel = worst_per_particle(ids, ratio)
         return ids[sel], ratio[sel], force[sel], flim[sel], other[sel], ratio_max
 
-    def _limit_floor(self, session) -> float:
-        """A lower bound of F_lim over every particle that may break [N] (cached until the
-        particles change): no contact force below it can break anything."""
-        if getattr(self, "_floor", None) is None:
-            p = session.particles()
-            ok = (p.growing == 0) & (2 * p.radius >= self.d_limit) & (p.strength > 0)
-            if not ok.any():
-                self._floor = np.inf
-            else:
-                # R* of any contact of a particle is >= R (plates, side wall) or, seen by the
-                # 'contact' convention, >= R r_min / (R + r_min) with the smallest partner
-                r = p.radius[ok]
-                if self.b.area_radius == "contact":
-                    r = r * p.radius.min() / (r + p.radius.min())
-                self._floor = float(np.min(limit_force(p.strength[ok], r, self.e_star)))
-        return self._floor
-
-    def _screened_out(self, test) -> float | None:
+    def _screened_out(self, ctx: StageContext) -> float | None:
         """The pre-screen: with no fragment growing, one LAMMPS-side maximum of the contact
-        forces decides whether any contact can break; below the floor the check ends there
-        (returns the bound max F / floor >= the largest F / F_lim; None: do the full check)."""
+        forces decides whether any contact can break; below the criterion's force floor the
+        check ends there (returns max F / floor >= the largest F / F_lim; None: full check)."""
         if not self.b.prescreen or self.growing or self.ended or self.b.verify_decisions:
             return None
-        bound = test.session.max_contact_force() / self._limit_floor(test.session)
+        if self._floor is None:
+            self._floor = self.criterion.force_floor(ctx.engine.particles())
+        bound = ctx.engine.max_contact_force() / self._floor
         return bound if bound < 1.0 else None
 
-    def _check(self, test) -> int:
-        session = test.session
-        screened = self._screened_out(test)
+    def _check(self, ctx: StageContext) -> int:
+        engine = ctx.engine
+        screened = self._screened_out(ctx)
         if screened is not None:
-            self.checks.append(dict(check_step=session.step, check_time=session.time, broken=0,
+            self.checks.append(dict(check_step=ctx.step, check_time=ctx.time, broken=0,
                                     ratio_max=screened, ke_before=np.nan, ke_after_ramp=np.nan,
                                     ke_bound=np.nan, fragments_moved_inside=0, screened=1))
             return 0
-        ids, ratio, force, flim, other, ratio_max = self._candidates(session)
+        ids, ratio, force, flim, other, ratio_max = self._candidates(ctx)
         if self.b.verify_decisions:
-            g = self.assess_global(session)
-            expected = g.id[g.breaking]
-            if not np.array_equal(np.sort(expected), ids):
-                raise DecisionMismatch(f"step {session.step}: distributed breakage decision "
-                                       f"{ids.tolist()} differs from the global one "
-                                       f"{np.sort(expected).tolist()}")
-            self.verified_checks = getattr(self, "verified_checks", 0) + 1
-        row = dict(check_step=session.step, check_time=session.time, broken=len(ids),
+            g = self.assess_global(ctx)
+            expected = np.sort(g.id[g.breaking])
+            if not np.array_equal(expected, ids):
+                raise DecisionMismatch(f"step {ctx.step}: distributed breakage decision "
+                                       f"{ids.tolist()} differs from the global one {expected.tolist()}")
+        row = dict(check_step=ctx.step, check_time=ctx.time, broken=len(ids),
                    ratio_max=ratio_max, ke_before=np.nan, ke_after_ramp=np.nan,
                    ke_bound=np.nan, fragments_moved_inside=0, screened=0)
         self.checks.append(row)
-        self.last_ratio_max = ratio_max
-        self._evaluate_ended_ramps(test)
+        self._evaluate_ended_ramps(ctx)
         if len(ids) == 0:
             return 0
-        row["ke_before"] = session.kinetic_energy()
+        row["ke_before"] = engine.kinetic_energy()
         # the state at breakage, before the replacement changes the forces
-        disp = test.displacement()
-        stress = float(np.mean(test.plate_stresses()))
-        parents = session.particles_by_id(ids)   # sorted by id, like ids
+        load = ctx.loading_state()
+        parents = engine.particles(ids)          # sorted by id, like ids
         plan = plan_replacement(self.fragments, parents.id, parents.position, parents.radius,
                                 parents.mass, parents.velocity, parents.omega,
                                 parents.generation, self.next_id, self.rng)
         self.next_id += len(plan.ids)
-        centre, k = fit_in_container(parents.position, parents.radius, self.cfg.specimen.radius,
-                                     test.plate_z("bottom"), test.plate_z("top"))
+        centre, k = ctx.container.fit_inside(parents.position, parents.radius)
         moved = contract_fragments(plan, parents.position, centre, k)
         row["fragments_moved_inside"] = int(moved.sum())
-        session.delete_particles(parents.id)
-        session.create_particles(plan.ids, plan.position, plan.radius_start, plan.mass,
-                                 velocity=plan.velocity, generation=plan.generation,
-                                 parent=plan.parent_of, strength=self.strengths(2 * plan.radius_final),
-                                 growing=np.ones(len(plan.ids), np.int64))
-        session.set_per_atom(plan.ids, omega=plan.omega)
+        engine.delete_particles(parents.id)
+        engine.create_particles(plan.ids, plan.position, plan.radius_start, plan.mass,
+                                velocity=plan.velocity, generation=plan.generation,
+                                parent=plan.parent_of, strength=self.strengths(2 * plan.radius_final),
+                                growing=np.ones(len(plan.ids), np.int64))
+        engine.set_per_atom(plan.ids, omega=plan.omega)
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
         self._floor = None
         self.growing.append(dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
-                                 start=session.step, check=row, work=0.0,
-                                 growth_before=self.growth_work))
+                                 start=ctx.step, check=row, work=0.0,
+                                 growth_before=ctx.energy.growth_work))
         m = self.fragments.count
         for k, pid in enumerate(parents.id):
             self.events.append(dict(
-                step=session.step, time=session.time, displacement=disp, stress_vertical=stress,
-                parent_id=int(pid),
+                step=ctx.step, time=ctx.time, displacement=load["displacement"],
+                stress_vertical=load["stress_vertical"], parent_id=int(pid),
                 generation=int(parents.generation[k]), parent_diameter=2 * float(parents.radius[k]),
                 force=float(force[k]), force_limit=float(flim[k]), ratio=float(ratio[k]),
                 contact=int(min(other[k], 0)), other_id=int(other[k]), fragments=m,
@@ -324,8 +283,7 @@ class BreakageController:
         return dict(rng=self.rng.bit_generator.state, next_id=self.next_id, mass_min=self.mass_min,
                     mass_total0=self.mass_total0, radius_min0=self.radius_min0,
                     steps_since_check=self.steps_since_check, events=self.events,
-                    checks=self.checks, warnings=self.warnings, growth_work=self.growth_work,
-                    growing=[self._batch_state(b) for b in self.growing],
+                    checks=self.checks, growing=[self._batch_state(b) for b in self.growing],
                     ended=[self._batch_state(b) for b in self.ended])
 
     def _batch_state(self, b: dict) -> dict:
@@ -338,8 +296,7 @@ class BreakageController:
     def _batch_from_state(self, b: dict) -> dict:
         return dict(ids=np.array(b["ids"], np.int64), r0=np.array(b["r0"]), r1=np.array(b["r1"]),
                     r_set=np.array(b["r_set"]), r_done=np.array(b["r_done"]), work=b["work"],
-                    growth_before=b["growth_before"],
-                    start=b["start"], check=self.checks[b["check"]])
+                    growth_before=b["growth_before"], start=b["start"], check=self.checks[b["check"]])
 
     def set_state(self, st: dict) -> None:
         self.rng.bit_generator.state = st["rng"]
@@ -348,10 +305,9 @@ class BreakageController:
         self.steps_since_check = st["steps_since_check"]
         self.events = [dict(e) for e in st["events"]]
         self.checks = [dict(c) for c in st["checks"]]
-        self.warnings = list(st["warnings"])
-        self.growth_work = st["growth_work"]
         self.growing = [self._batch_from_state(b) for b in st["growing"]]
         self.ended = [self._batch_from_state(b) for b in st["ended"]]
+        self._floor = None
 
     # ------------------------------------------------------------- output
     def tables(self) -> dict[str, dict[str, np.ndarray]]:
@@ -361,5 +317,3 @@ class BreakageController:
         if self.checks:
             out["checks"] = {k: np.array([c[k] for c in self.checks]) for k in CHECK_UNITS}
         return out
-
-    units = {**EVENT_UNITS, **CHECK_UNITS}

@@ -1,1 +1,0 @@
-"""Oedometer test stages (prepare -> consolidate -> compress) that drive the engine."""

@@ -1,0 +1,115 @@
+"""What a test protocol is: its stages, its container, its templates, what it measures.
+
+A protocol describes; the driver (pycrush.run.driver) runs. A new protocol is one module in
+this package (a subclass of :class:`Protocol`, registered in ``pycrush.protocols.PROTOCOLS``)
+plus its templates. The breakage hook, the criterion, the fragments, the guards and the
+output are shared unchanged.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..config import Config
+from ..templates import RenderedInput, render
+from .contact_law import contact_law
+
+
+@dataclass(frozen=True)
+class NoParameters:
+    """A protocol without keys of its own in ``[protocol]``."""
+
+
+class Protocol:
+    """Base class.
+
+    Class attributes
+    ----------------
+    name : the ``[protocol].name`` that selects it.
+    stages : the stages in order; ``loading_stages`` those run by the driver's loading loop
+    (they take snapshots and checkpoint at each); ``checkpoint_after`` other stages followed
+    by a checkpoint (a consolidated specimen other runs can start from).
+    table : results.h5 group of the snapshot rows; ``snapshot_units``: their columns.
+    Parameters : frozen dataclass of the protocol's own ``[protocol]`` keys (declared with
+    ``pycrush.config._spec``: type, unit, range), found in ``cfg.protocol.params``.
+    """
+    Parameters = NoParameters
+    name = ""
+    stages: tuple[str, ...] = ()
+    loading_stages: tuple[str, ...] = ()
+    checkpoint_after: tuple[str, ...] = ()
+    table = "loading"
+    snapshot_units: dict[str, str] = {}
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg
+        self.stage_reports: dict[str, dict] = {}
+        self.mass_initial: float | None = None
+
+    # ---- templates
+    def render(self, names: list[str], values: dict) -> RenderedInput:
+        return render(names, values, self.cfg.run.templates or None)
+
+    def contact_law(self, friction: float):
+        return contact_law(self.cfg, friction)
+
+    def inputs(self, **state) -> dict[str, tuple[list[str], dict]]:
+        """Template names and values of every input this protocol sends, by purpose."""
+        raise NotImplementedError
+
+    def rendered_inputs(self) -> dict[str, RenderedInput]:
+        """Every input rendered with this configuration (validates the templates before a
+        run starts: a missing or unused placeholder is an error naming it)."""
+        return {k: self.render(names, values) for k, (names, values) in self.inputs().items()}
+
+    def hooks(self) -> list:
+        """Hooks of this protocol's own (run after breakage, before guards and output)."""
+        return []
+
+    def neighbor_skin(self) -> float:
+        return self.cfg.numerics.neighbor_skin_fraction * self.cfg.specimen.d_min
+
+    # ---- life cycle (driver calls)
+    def setup(self, driver):
+        """Fresh start: system input, walls; returns the container."""
+        raise NotImplementedError
+
+    def reload(self, driver, restart, state: dict):
+        """Continue from a restart file (after ``engine.clear()``); returns the container."""
+        raise NotImplementedError
+
+    def run_stage(self, stage: str, driver, resume: dict | None) -> None:
+        """Run ``stage`` (a method of that name taking the driver and the checkpoint state
+        to resume from, None for a fresh start)."""
+        getattr(self, stage)(driver, resume)
+
+    def loading_state(self) -> dict:
+        """``displacement`` [m] and ``stress_vertical`` [Pa] now (event rows)."""
+        raise NotImplementedError
+
+    def snapshot_row(self, ctx, snap) -> dict:
+        raise NotImplementedError
+
+    # ---- state
+    def get_state(self) -> dict:
+        return dict(stage_reports=self.stage_reports, mass_initial=self.mass_initial)
+
+    def set_state(self, state: dict) -> None:
+        self.stage_reports = dict(state["stage_reports"])
+        self.mass_initial = state["mass_initial"]
+
+    def rescale_mass(self, ratio: float) -> None:
+        """Masses were scaled by ``ratio`` (another [numerics].density_scaling)."""
+        if self.mass_initial:
+            self.mass_initial *= ratio
+
+
+def servo_speed(stress: float, target: float, gain: float, v_max: float) -> float:
+    """Servo-controlled wall: v = gain v_max (sigma - target) / target, clipped to +-v_max
+    (positive: the wall unloads the specimen)."""
+    v = gain * v_max * (stress - target) / target
+    return float(min(max(v, -v_max), v_max))
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)

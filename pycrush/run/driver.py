@@ -1,0 +1,339 @@
+"""The driver: one loop for every protocol.
+
+It owns the engine's lifetime, the stage sequence (with ``stop_after``), checkpoints and
+resume, and the loading loop: a loading stage advances a coordinate (a plate displacement)
+at a known rate towards snapshot targets, in chunks; the time step is the stable one,
+lowered so that the coordinate lands exactly on every target; between chunks it calls the
+hooks (breakage, guards, output, in that order), at every target it takes a snapshot and
+writes a checkpoint. A protocol (pycrush.protocols) says what its stages do; it never
+copies this loop.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time as wallclock
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Callable
+
+from .. import __version__
+from ..config import Config, to_toml
+from ..io.atomic import write_text
+from ..io.store import write_results
+from ..mechanics import rayleigh_timestep
+from ..progress import Progress
+from .checkpoint import CheckpointError, read_checkpoint, restart_name, to_json, write_checkpoint
+from .guards import GuardsHook, RunFailed  # noqa: F401 - RunFailed is part of the API
+from .hooks import EnergyBook, Hook, Snapshot, StageContext
+from .output import OutputHook
+
+
+def stable_timestep(cfg: Config, radius_min: float) -> float:
+    """``[numerics].timestep_safety`` x the Rayleigh step of a sphere of ``radius_min`` [s]."""
+    m = cfg.material
+    return float(cfg.numerics.timestep_safety *
+                 rayleigh_timestep(radius_min, cfg.simulation_density, m.shear_modulus, m.poisson_ratio))
+
+
+@dataclass
+class Loading:
+    """A loading stage, as the protocol describes it to the driver.
+
+    coordinate : ``() -> float``, the loading coordinate now (e.g. the plates' displacement) [m]
+    rate : d coordinate / dt while loading [m/s]
+    targets : coordinate of every snapshot; ``targets[0]`` is the start (snapshot 0)
+    tolerance : a target is reached when less than this remains [m]
+    chunk_steps : chunk length when no hook asks for less; also the progress cadence
+    progress : ``() -> dict`` of fields for the progress line
+    """
+    name: str
+    coordinate: Callable[[], float]
+    rate: float
+    targets: list[float]
+    tolerance: float
+    chunk_steps: int
+    progress: Callable[[], dict]
+
+
+class Driver:
+    """One run of ``protocol`` with configuration ``cfg`` in ``run_dir`` (which must exist).
+
+    Parameters
+    ----------
+    engine_factory : ``f(run_dir, comm, append_log=...) -> Engine`` (default LAMMPS).
+    hooks : extra hooks (after breakage, before guards and output).
+    """
+
+    def __init__(self, cfg: Config, run_dir: str | Path, protocol, engine_factory=None,
+                 comm=None, progress: bool = True, hooks: list[Hook] | None = None):
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.protocol = protocol
+        self.comm = comm
+        self.rank = comm.Get_rank() if comm is not None else 0
+        self.progress_enabled = progress and self.rank == 0
+        if engine_factory is None:
+            from ..engine.lammps import LammpsEngine
+            engine_factory = partial(LammpsEngine, threads=cfg.numerics.omp_threads)
+        self._factory = engine_factory
+        self.engine = None
+        self.container = None
+        self.hooks: list[Hook] = []
+        if cfg.breakage.enabled:
+            from ..breakage.hook import BreakageHook
+            self.hooks.append(BreakageHook(cfg))   # a bad pattern file fails here, before any file
+        self.hooks += protocol.hooks() + list(hooks or [])
+        self.guards = GuardsHook(cfg.compression.chunk_steps, cfg.numerics.kinetic_energy_limit)
+        self.output = OutputHook(self.run_dir, protocol.table, protocol.snapshot_row,
+                                 protocol.snapshot_units)
+        self.hooks += [self.guards, self.output]
+        self.warnings: list[str] = []
+        self.counters = {"events": 0}
+        self.energy = EnergyBook()
+        self.atom_steps = 0
+        self.loading_elapsed = 0.0     # wall time of the loading stage in earlier processes
+        self._loading_t0: float | None = None
+        self.t_start = wallclock.monotonic()
+        self.complete = False
+        self.lammps_version = 0
+        self.ctx: StageContext | None = None
+        self._radius_cache: float | None = None
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def is_root(self) -> bool:
+        return self.rank == 0
+
+    def hook(self, name: str) -> Hook | None:
+        return next((h for h in self.hooks if h.name == name), None)
+
+    def warn(self, message: str) -> None:
+        """A warning: on stderr, in log.lammps and in summary.json (the run goes on)."""
+        self.warnings.append(message)
+        if self.is_root:
+            print(f"\npycrush: warning: {message}", file=sys.stderr)
+        if self.engine is not None:
+            self.engine.log_note(f"pycrush warning: {message}")
+
+    def timestep_for(self, radius_min: float) -> float:
+        return stable_timestep(self.cfg, radius_min)
+
+    def set_timestep(self, dt: float) -> None:
+        if abs(dt - self.engine.timestep) > 1e-12 * dt:
+            self.engine.set_timestep(dt)
+
+    def context(self) -> StageContext:
+        if self.ctx is None:
+            self.ctx = StageContext(engine=self.engine, container=self.container, cfg=self.cfg,
+                                    run_dir=self.run_dir, energy=self.energy, warn=self.warn,
+                                    loading_state=self.protocol.loading_state,
+                                    counters=self.counters)
+        return self.ctx
+
+    # ------------------------------------------------------------------ run
+    def run(self, stop_after: str | None = None, start_from: str | Path | None = None) -> dict:
+        """Run the protocol's stages up to ``stop_after`` (default: all); returns the summary.
+
+        ``start_from``: a folder with a checkpoint: this run folder (resume), or another
+        run's folder whose checkpoint this run continues from (e.g. a consolidated specimen).
+        """
+        stages = self.protocol.stages
+        if stop_after is not None and stop_after not in stages:
+            raise ValueError(f"stop_after must be one of {stages}")
+        self.protocol.rendered_inputs()   # template errors before any file is written
+        state = read_checkpoint(start_from) if start_from is not None else None
+        resuming = state is not None and Path(start_from).resolve() == self.run_dir.resolve()
+        if self.is_root:
+            if not resuming:
+                write_text(self.run_dir / "config.toml", to_toml(self.cfg))
+            (self.run_dir / "snapshots").mkdir(exist_ok=True)
+        with self._factory(self.run_dir, self.comm, append_log=resuming) as engine:
+            self.engine = engine
+            engine.check_styles()
+            self.lammps_version = engine.version
+            try:
+                if state is None:
+                    self.container = self.protocol.setup(self)
+                    todo = stages
+                else:
+                    self.container = self.restore(state, Path(start_from), resuming)
+                    todo = stages[stages.index(state["stage"]) + (0 if state["stage"] in
+                                                                  self.protocol.loading_stages else 1):]
+                for stage in todo:
+                    resume = state if (state is not None and state["stage"] == stage) else None
+                    self.protocol.run_stage(stage, self, resume)
+                    self.write_results()
+                    if stage in self.protocol.checkpoint_after:
+                        self.checkpoint(stage)
+                    if stage == stop_after:
+                        break
+                self.complete = stop_after is None or stop_after == stages[-1]
+            finally:
+                self.write_results()
+                self.engine = None
+                self.ctx = None
+        return self.summary()
+
+    # ------------------------------------------------------------------ loading
+    def begin_loading(self, loading: Loading, snapshot: bool = True) -> StageContext:
+        """Start a loading stage fresh: a new energy book, every hook's ``begin``, and (unless
+        ``snapshot`` is False) the first snapshot and its checkpoint."""
+        self.energy.set_state(EnergyBook().get_state())
+        ctx = self.context()
+        self._loading_t0 = self._loading_t0 or wallclock.monotonic()
+        for h in self.hooks:
+            h.begin(ctx)
+        if snapshot:
+            self.checkpoint(loading.name, self.snapshot())
+        return ctx
+
+    def set_container(self, container) -> None:
+        """The protocol made a new scene (its walls re-created): hooks see it from now on."""
+        self.container = container
+        self.ctx = None
+
+    def resume_loading(self) -> StageContext:
+        self._loading_t0 = self._loading_t0 or wallclock.monotonic()
+        return self.context()
+
+    def advance(self, loading: Loading, start: int) -> int:
+        """Advance ``loading`` to its targets from ``targets[start]`` on, with a snapshot and a
+        checkpoint at each; returns the index of the last snapshot. A hook's ``finished``
+        ends the stage early (with a snapshot there)."""
+        ctx = self.context()
+        engine = self.engine
+        prog = Progress(loading.name, self.progress_enabled, label=self.cfg.run.name)
+        prog.start_fraction(loading.coordinate() / max(loading.targets[-1], 1e-300))
+        since_progress = 0
+        index = len(self.output.rows) - 1
+        for k in range(start, len(loading.targets)):
+            finished = False
+            while True:
+                rem = loading.targets[k] - loading.coordinate()
+                if rem <= loading.tolerance:
+                    break
+                radii = [r for r in (h.radius_min(ctx) for h in self.hooks) if r is not None]
+                dt_max = self.timestep_for(min(radii) if radii else self._radius_min_cached())
+                n_steps = max(1, math.ceil(rem / (loading.rate * dt_max) - 1e-9))
+                # a time step that lands the coordinate exactly on the target
+                self.set_timestep(rem / (loading.rate * n_steps))
+                wanted = [w for w in (h.steps_wanted(ctx) for h in self.hooks) if w is not None]
+                steps = min(min(wanted) if wanted else loading.chunk_steps, n_steps)
+                self.atom_steps += engine.natoms * steps
+                engine.run(steps)
+                for h in self.hooks:
+                    h.after_chunk(ctx, steps)
+                since_progress += steps
+                if since_progress >= loading.chunk_steps:
+                    since_progress = 0
+                    prog.update(loading.coordinate() / loading.targets[-1], **loading.progress())
+                if any(h.finished(ctx) for h in self.hooks):
+                    finished = True
+                    break
+            index = self.snapshot()
+            self.checkpoint(loading.name, index)
+            if finished:
+                break
+        self._radius_cache = None
+        return index
+
+    def _radius_min_cached(self) -> float:
+        """Smallest radius present, read once per stage when no hook changes the particles."""
+        if self._radius_cache is None:
+            self._radius_cache = float(self.engine.particles().radius.min())
+        return self._radius_cache
+
+    def snapshot(self) -> int:
+        """Snapshot number len(rows so far): read particles and contacts once (contacts
+        first: after a breakage they are recomputed), then every hook's ``at_snapshot``
+        (guards before output). Returns its index."""
+        index = len(self.output.rows)
+        contacts = self.engine.contacts()
+        snap = Snapshot(index=index, particles=self.engine.particles(), contacts=contacts,
+                        wall_time=wallclock.monotonic() - self.t_start)
+        for h in self.hooks:
+            h.at_snapshot(self.context(), snap)
+        self.write_results()
+        return index
+
+    def loading_wall_time(self) -> float:
+        running = wallclock.monotonic() - self._loading_t0 if self._loading_t0 is not None else 0.0
+        return self.loading_elapsed + running
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self, stage: str, snapshot: int | None = None) -> None:
+        """Write a restart file and the state of driver, protocol and hooks; then continue
+        from that very restart: an uninterrupted run then follows exactly the path of a run
+        resumed from this checkpoint."""
+        engine = self.engine
+        restart = restart_name(stage, snapshot)
+        engine.write_restart(self.run_dir / restart)
+        loading = stage in self.protocol.loading_stages
+        state = dict(stage=stage, snapshot=snapshot, restart=restart, dt=engine.timestep,
+                     time=engine.time, step=engine.step, walls=engine.wall_state(),
+                     simulation_density=self.cfg.simulation_density,
+                     protocol=self.protocol.get_state(),
+                     driver=dict(atom_steps=self.atom_steps, warnings=self.warnings,
+                                 counters=self.counters, energy=self.energy.get_state(),
+                                 loading_elapsed=self.loading_wall_time()) if loading else None,
+                     hooks={h.name: h.get_state() for h in self.hooks} if loading else None)
+        if self.is_root:
+            write_checkpoint(self.run_dir, state)
+        engine.barrier()
+        if self.cfg.compression.reload_at_checkpoint:
+            self.protocol.reload(self, self.run_dir / restart, state)
+
+    def restore(self, state: dict, folder: Path, resuming: bool):
+        """Take over a checkpoint's state (resume, or continue another run's checkpoint)."""
+        self.protocol.set_state(state["protocol"])
+        if state["driver"] is not None:
+            d = state["driver"]
+            self.atom_steps, self.warnings = d["atom_steps"], list(d["warnings"])
+            self.counters.update(d["counters"])
+            self.energy.set_state(d["energy"])
+            self.loading_elapsed = d["loading_elapsed"]
+            for h in self.hooks:
+                if h.name in state["hooks"]:
+                    h.set_state(state["hooks"][h.name])
+        container = self.protocol.reload(self, folder / state["restart"], state)
+        # a checkpoint written with another [numerics].density_scaling: rescale every mass
+        # (positions, radii and contacts are the checkpoint's; only inertia changes)
+        ratio = self.cfg.simulation_density / state["simulation_density"]
+        if abs(ratio - 1.0) > 1e-12:
+            if state["stage"] in self.protocol.loading_stages:
+                raise CheckpointError(f"{folder}: checkpoint written with simulation density "
+                                      f"{state['simulation_density']:g} kg/m3; this configuration "
+                                      f"has {self.cfg.simulation_density:g} ([numerics]."
+                                      f"density_scaling changed during a loading stage)")
+            p = self.engine.particles()
+            self.engine.set_per_atom(p.id, mass=p.mass * ratio)
+            self.protocol.rescale_mass(ratio)
+        if self.is_root and not resuming:
+            write_text(self.run_dir / "specimen.json", json.dumps(
+                dict(source=str(folder.resolve()), restart=state["restart"]), indent=2))
+        return container
+
+    # ------------------------------------------------------------------ output
+    def write_results(self) -> None:
+        if not self.is_root:
+            return
+        tables, units = {}, {}
+        for h in self.hooks:
+            tables.update(h.tables())
+            units.update(h.units)
+        attrs = {f"stages/{k}": v for k, v in self.protocol.stage_reports.items()}
+        attrs["run"] = dict(pycrush_version=__version__, seed=self.cfg.run.seed,
+                            protocol=self.protocol.name, lammps_version=self.lammps_version,
+                            mpi_ranks=self.comm.Get_size() if self.comm is not None else 1,
+                            mass_initial=self.protocol.mass_initial or 0.0)
+        write_results(self.run_dir / "results.h5", tables, units, attrs)
+        write_text(self.run_dir / "summary.json", to_json(self.summary(), indent=2))
+
+    def summary(self) -> dict:
+        return dict(name=self.cfg.run.name, protocol=self.protocol.name, run_dir=str(self.run_dir),
+                    complete=self.complete, stages=self.protocol.stage_reports,
+                    snapshots=len(self.output.rows), events=self.counters["events"],
+                    warnings=list(self.warnings), wall_time=wallclock.monotonic() - self.t_start)
