@@ -217,7 +217,10 @@ class LammpsEngine:
         template and line) or a plain text (``source`` names it)."""
         lines = text.lines if hasattr(text, "lines") else \
             [(source, k, line) for k, line in enumerate(str(text).splitlines(), 1)]
-
+        # an input may change the pair style, its coefficients or fixes: LAMMPS applies them
+        # only at the next setup. With 'run N pre no' a re-issued pair style ran with a
+        # tangential force 46x too small (docs/lammps-pitfalls.md 12)
+        self._dirty = True
         for path, n, line in lines:
             stripped = line.strip()
             if not stripped or stripped.startswith("#"):
