@@ -139,9 +139,8 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .analysis.report import write_report
+    from .analysis.report import write_grain_report, write_report
     from .analysis.run import AnalysisError, analyze_run, load_analysis
-    from .plotting.study import write_figures
     runs, dirs = {}, {}
     try:
         for d in args.run_dir:
@@ -150,12 +149,24 @@ def cmd_report(args) -> int:
                 analyze_run(d, progress=not args.quiet)
             label = d.name if d.name not in runs else str(d)
             runs[label], dirs[label] = load_analysis(d), d
-    except (AnalysisError, OSError) as exc:
+        kinds = {a["protocol"] for a in runs.values()}
+        if len(kinds) > 1:
+            raise AnalysisError(f"cannot overlay runs of different protocols ({', '.join(sorted(kinds))}) "
+                                f"in one report; report them separately")
+    except (AnalysisError, OSError, ValueError) as exc:
         print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     out = Path(args.out)
-    figures = write_figures(runs, out)
-    report = write_report(runs, dirs, out, figures)
+    if kinds == {"single_grain"}:
+        from .config import load_config
+        from .plotting.weibull import write_figures
+        figures = write_figures(runs, out)
+        report = write_grain_report(runs, {k: load_config(d / "config.toml") for k, d in dirs.items()},
+                                    out, figures)
+    else:
+        from .plotting.study import write_figures
+        figures = write_figures(runs, out)
+        report = write_report(runs, dirs, out, figures)
     print(f"pycrush: report written to {report} ({len(figures)} figure files)")
     return EXIT_OK
 

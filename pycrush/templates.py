@@ -63,8 +63,8 @@ def placeholders(text: str) -> set[str]:
 
 
 def _format(value) -> str:
-    if isinstance(value, float):
-        return repr(value)  # shortest exact round-trip, e.g. 7.8e9
+    if isinstance(value, float):   # numpy floats too (their repr names the type)
+        return repr(float(value))  # shortest exact round-trip, e.g. 7.8e9
     return str(value)
 
 

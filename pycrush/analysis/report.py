@@ -77,3 +77,56 @@ def write_report(runs: dict, run_dirs: dict, out: Path, figures: list[Path]) -> 
     path = out / "report.md"
     path.write_text("\n".join(parts) + "\n")
     return path
+
+
+def predicted_weibull(b, d0: float) -> tuple[float, float, float]:
+    """(m, sigma_0 at d0 [Pa], b) that F / d^2 must show when each grain's strength is drawn
+    from a Weibull law of modulus m_s whose mean follows the size law (docs/single-grain.md):
+    F_lim = (9 pi^3/16) sigma^3 R^2 / E*^2 with R = d/2, so F / d^2 ~ sigma^3 is Weibull with
+    modulus m_s / 3, scale (9 pi^3/64) lambda(d)^3 / E*^2, lambda(d) = sigma_lim0 (d/d0)^(-3/m_s)
+    / Gamma(1 + 1/m_s), and size exponent -9 / m_s."""
+    from scipy.special import gamma
+
+    from ..breakage.criterion import limit_force
+    from ..mechanics import effective_modulus
+    m = b.weibull_modulus
+    lam = b.strength * (d0 / b.reference_diameter) ** (-3 / m) / gamma(1 + 1 / m)
+    e_star = effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio)
+    return m / 3, float(limit_force(lam, d0 / 2, e_star) / d0 ** 2), -9 / m
+
+
+def write_grain_report(runs: dict, configs: dict, out: Path, figures: list[Path]) -> Path:
+    """report.md of single-grain runs: the Weibull fit of each (with its confidence
+    intervals), what the configuration predicts, and the table of grains."""
+    parts = ["# pycrush report: single-grain crushing", ""]
+    rows = []
+    for label, a in runs.items():
+        at = a["attrs"]
+        ci = lambda k: f"{_fmt(at[f'weibull_{k}'])} [{_fmt(at[f'weibull_{k}_lo'])}, {_fmt(at[f'weibull_{k}_hi'])}]"  # noqa: E731
+        b = configs[label].breakage if configs.get(label) else None
+        predicted = predicted_weibull(b, at["weibull_d0"]) \
+            if b is not None and b.strength_distribution == "weibull" else (np.nan,) * 3
+        rows.append([label, int(at["grains"]), int(at["broken"]), ci("modulus"), predicted[0],
+                     f"{at['weibull_scale'] / 1e6:.4g} [{at['weibull_scale_lo'] / 1e6:.4g}, "
+                     f"{at['weibull_scale_hi'] / 1e6:.4g}]", predicted[1] / 1e6,
+                     ci("size_exponent"), predicted[2]])
+    conf = 100 * next(iter(runs.values()))["attrs"]["weibull_confidence"]
+    parts += [f"## Weibull fit of F / d^2 (maximum likelihood, {conf:.0f} % intervals)", "",
+              _table(["run", "grains", "broken", "modulus m", "m predicted", "sigma_0 [MPa]",
+                      "sigma_0 predicted", "size exponent b", "b predicted"], rows), "",
+              "sigma_0 at the reference diameter d0 of [breakage]; b: sigma_0(d) = sigma_0 (d/d0)^b. "
+              "Predicted from the criterion with per-grain Weibull strengths of modulus m_s "
+              "(docs/single-grain.md): m = m_s / 3, b = -9 / m_s.", ""]
+    for label, a in runs.items():
+        g = a["grains"]
+        parts += [f"## {label}: grains", "",
+                  _table(["grain", "d [mm]", "strength [MPa]", "broke", "F [N]", "F_lim [N]",
+                          "F / d^2 [MPa]", "plate travel [mm]"],
+                         [[int(g["grain"][i]), g["diameter"][i] * 1e3, g["strength"][i] / 1e6,
+                           "yes" if g["broken"][i] else "no", g["force"][i], g["force_limit"][i],
+                           g["characteristic_stress"][i] / 1e6, g["displacement"][i] * 1e3]
+                          for i in range(len(g["grain"]))]), ""]
+    parts += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures if p.suffix == ".png"]
+    path = out / "report.md"
+    path.write_text("\n".join(parts) + "\n")
+    return path

@@ -73,6 +73,16 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
     if not results.is_file():
         raise AnalysisError(f"{run_dir}: no results.h5 - not a pycrush run folder")
     with h5py.File(results, "r") as h5:
+        protocol = str(h5["run"].attrs.get("protocol", "oedometer")) if "run" in h5 else "oedometer"
+        grains = "grains" in h5
+    if protocol == "single_grain":
+        if not grains:
+            raise AnalysisError(f"{run_dir}: a single-grain run with no grain crushed yet")
+        from ..config import load_config
+        from .grains import analyze_grains
+        return analyze_grains(run_dir, results,
+                              load_config(run_dir / "config.toml").breakage.reference_diameter)
+    with h5py.File(results, "r") as h5:
         has_rows = "compression" in h5 and "index" in h5["compression"]
         stages = list(h5["stages"].keys()) if "stages" in h5 else []
     # in the order they ran (HDF5 lists groups alphabetically)
@@ -187,14 +197,21 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
 
 
 def load_analysis(path: str | Path) -> dict:
-    """The series, gradation, tables and final-snapshot distributions of an analysis.h5."""
+    """The series, gradation, tables and final-snapshot distributions of an analysis.h5
+    (of a single-grain run: its grain table and Weibull fit, with ``protocol`` set)."""
     path = Path(path)
     if path.is_dir():
         path = path / "analysis.h5"
     with h5py.File(path, "r") as h5:
+        protocol = h5.attrs.get("protocol", "oedometer")
+    if protocol == "single_grain":
+        from .grains import load_grains
+        return dict(load_grains(path), protocol="single_grain")
+    with h5py.File(path, "r") as h5:
         out = {g: {k: h5[g][k][()] for k in h5[g]} for g in
                ("series", "gradation", "generations", "events_per_generation")}
         out["attrs"] = dict(h5.attrs)
+        out["protocol"] = "oedometer"
         keys = sorted(h5["snapshots"].keys())
         out["snapshots"] = [{k: h5["snapshots"][s][k][()] for k in h5["snapshots"][s]
                              if isinstance(h5["snapshots"][s][k], h5py.Dataset)} for s in keys]

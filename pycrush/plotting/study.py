@@ -255,11 +255,12 @@ FIGURES = {
 }
 
 
-def write_figures(runs: dict, out: Path) -> list[Path]:
+def save_figures(figures: dict, runs: dict, out: Path) -> list[Path]:
+    """Draw every figure of ``figures`` (name -> plot function) into ``out`` as PNG and PDF."""
     plt = _plt()
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fn in FIGURES.items():
+    for name, fn in figures.items():
         fig = fn(runs)
         fig.tight_layout()
         for ext in ("png", "pdf"):
@@ -268,3 +269,7 @@ def write_figures(runs: dict, out: Path) -> list[Path]:
             written.append(path)
         plt.close(fig)
     return written
+
+
+def write_figures(runs: dict, out: Path) -> list[Path]:
+    return save_figures(FIGURES, runs, out)

@@ -210,13 +210,13 @@ class SingleGrain(Protocol):
             engine.set_wall_velocity("top", -v)
             loading = Loading(name="crush", coordinate=self.displacement, rate=2.0 * v,
                               targets=[0.0, p.max_strain * d], tolerance=1e-12 * d,
-                              chunk_steps=p.chunk_steps,
-                              progress=lambda: dict(grain=f"{self.grain + 1}/{len(self.diameters)}"))
+                              chunk_steps=p.chunk_steps)
             driver.begin_loading(loading, snapshot=False)
             self._strength = float(engine.particles().strength[0])
             driver.advance(loading, start=1)
             prog.update((g + 1) / len(self.diameters), grain=f"{g + 1}/{len(self.diameters)}",
-                        broken=sum(r["broken"] for r in driver.output.rows))
+                        broken=sum(r["broken"] for r in driver.output.rows),
+                        force=f"{driver.output.rows[-1]['force']:.4g} N")
         rows = driver.output.rows
         broken = [r for r in rows if r["broken"]]
         self.stage_reports["crush"] = dict(grains=len(rows), broken=len(broken),

@@ -47,7 +47,7 @@ class Loading:
     targets : coordinate of every snapshot; ``targets[0]`` is the start (snapshot 0)
     tolerance : a target is reached when less than this remains [m]
     chunk_steps : chunk length when no hook asks for less; also the progress cadence
-    progress : ``() -> dict`` of fields for the progress line
+    progress : ``() -> dict`` of fields for the progress line (None: no progress line)
     """
     name: str
     coordinate: Callable[[], float]
@@ -55,7 +55,7 @@ class Loading:
     targets: list[float]
     tolerance: float
     chunk_steps: int
-    progress: Callable[[], dict]
+    progress: Callable[[], dict] | None = None
 
 
 class Driver:
@@ -205,7 +205,8 @@ class Driver:
         ends the stage early (with a snapshot there)."""
         ctx = self.context()
         engine = self.engine
-        prog = Progress(loading.name, self.progress_enabled, label=self.cfg.run.name)
+        prog = Progress(loading.name, self.progress_enabled and loading.progress is not None,
+                        label=self.cfg.run.name)
         prog.start_fraction(loading.coordinate() / max(loading.targets[-1], 1e-300))
         since_progress = 0
         index = len(self.output.rows) - 1
@@ -229,7 +230,8 @@ class Driver:
                 since_progress += steps
                 if since_progress >= loading.chunk_steps:
                     since_progress = 0
-                    prog.update(loading.coordinate() / loading.targets[-1], **loading.progress())
+                    if loading.progress is not None:
+                        prog.update(loading.coordinate() / loading.targets[-1], **loading.progress())
                 if any(h.finished(ctx) for h in self.hooks):
                     finished = True
                     break
