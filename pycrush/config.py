@@ -320,7 +320,7 @@ def build_section(name: str, values: dict[str, Any], sections: dict = SECTIONS):
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in values:
         if key not in fields:
-            raise ConfigError(f"[{name}].{key}: unknown key; allowed keys: {', '.join(fields)}")
+            raise ConfigError(f"[{name}].{key}: unknown key; allowed keys: {', '.join(fields) or 'none'}")
     checked = {k: _check_value(name, fields[k], v) for k, v in values.items()}
     return cls(**checked)
 

@@ -1,63 +1,109 @@
-"""Breakage physics without LAMMPS: strength, criterion, replacement planning."""
+"""Breakage physics without LAMMPS: strength, criterion, replacement planning. Values are
+checked against independent numbers (a root found numerically, hand arithmetic written
+out, limit cases), not against the code's own formula."""
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import optimize, stats
 from scipy.special import gamma
 
-from pycrush.breakage.criterion import (assess, effective_modulus, effective_radius,
-                                        hertz_contact_radius, limit_force)
-from pycrush.breakage.replacement import plan_replacement, ramp_radius
+from pycrush.breakage.criterion import RussellWood, hertz_contact_radius, limit_force, worst_per_particle
+from pycrush.breakage.replacement import contract_fragments, plan_replacement, ramp_radius
 from pycrush.breakage.strength import particle_strengths, size_strength
 from pycrush.fragments import study_configuration
-from pycrush.state import WALL_BOTTOM, WALL_SIDE
+from pycrush.mechanics import effective_modulus, effective_radius
+from pycrush.state import WALL_BOTTOM, WALL_SIDE, ContactTable, ParticleState, contact_ends
+
+E_QUARTZ = effective_modulus(94.5e9, 0.08)
 
 
-def test_size_law():
-    assert size_strength(3e-3, 3e9, 3e-3, 10) == pytest.approx(3e9)
-    assert size_strength(6e-3, 3e9, 3e-3, 10) == pytest.approx(3e9 * 2 ** -0.3)
+def test_size_law_by_hand():
+    assert size_strength(3e-3, 3e9, 3e-3, 10) == 3e9
+    # (6/3)^(-3/10) = 2^-0.3 = 0.81225239635...
+    assert size_strength(6e-3, 3e9, 3e-3, 10) == pytest.approx(2436.757189e6, rel=1e-9)
 
 
-def test_limit_force_is_where_force_equals_strength_times_hertz_area():
-    e_star = effective_modulus(7.8e9, 0.3)
-    assert e_star == pytest.approx(4.286e9, rel=1e-3)
-    r_star = 0.75e-3                        # two 3 mm grains
-    f = limit_force(3e9, r_star, e_star)
-    a = hertz_contact_radius(f, r_star, e_star)
-    assert f == pytest.approx(3e9 * np.pi * a ** 2, rel=1e-12)
-    # the issue's literal reading with DEM stiffness: about 14 kN and a/R about 0.8
-    assert f == pytest.approx(14.4e3, rel=0.01)
-    assert a / 1.5e-3 == pytest.approx(0.82, abs=0.01)
-    # hand value for quartz against a plate: 9 pi^3/16 sigma^3 R^2 / E*^2
-    e_q = 94.5e9 / (2 * (1 - 0.08 ** 2))
-    hand = 9 * np.pi ** 3 / 16 * (3e9) ** 3 * (1.5e-3) ** 2 / e_q ** 2
-    assert limit_force(3e9, 1.5e-3, e_q) == pytest.approx(hand, rel=1e-12)
+def test_limit_force_is_the_root_of_force_equals_strength_times_hertz_area():
+    r_star = 1.5e-3                          # a 3 mm grain on a plate
+    root = optimize.brentq(lambda f: f - 3e9 * np.pi * hertz_contact_radius(f, r_star, E_QUARTZ) ** 2,
+                           1.0, 1e5, xtol=1e-12)
+    assert limit_force(3e9, r_star, E_QUARTZ) == pytest.approx(root, rel=1e-9)
+    # the documented numbers (docs/breakage.md): 469 N for quartz, 57.7 kN with DEM moduli
+    assert root == pytest.approx(469.0, abs=0.5)
+    assert limit_force(3e9, r_star, effective_modulus(7.8e9, 0.3)) == pytest.approx(57.7e3, rel=2e-3)
 
 
-def test_effective_radius_per_contact_kind():
-    r = np.array([1e-3, 1e-3, 1e-3])
-    other = np.array([5, WALL_BOTTOM, WALL_SIDE])
-    rs = effective_radius(r, np.array([3e-3, 0, 0]), other, cylinder_radius=10e-3)
-    assert rs == pytest.approx([0.75e-3, 1e-3, 1e-3 * 10 / 9])
-    assert effective_radius(r, np.array([3e-3, 0, 0]), other, 10e-3, "particle") == pytest.approx(r)
+def test_effective_radius_limit_cases():
+    r = np.full(4, 1e-3)
+    rs = effective_radius(r, np.array([1e-3, 3e-3, np.inf, -10e-3]))
+    # equal spheres: R/2; 1 and 3 mm: 3/4 mm; a flat plate: R; inside a 10 mm cylinder: 10/9 R
+    assert rs == pytest.approx([0.5e-3, 0.75e-3, 1e-3, 1e-3 * 10 / 9], rel=1e-12)
 
 
-def test_assess_picks_worst_contact_and_respects_limits():
-    e_star = effective_modulus(94.5e9, 0.08)
-    s = 3e9
-    f_plate = limit_force(s, 1e-3, e_star)
-    rows = dict(pid=np.array([1, 1, 2, 3]), other=np.array([2, WALL_BOTTOM, 1, 1]),
-                force=np.array([0.1 * f_plate, 1.01 * f_plate, 0.1 * f_plate, 5 * f_plate]),
-                r_particle=np.array([1e-3, 1e-3, 1e-3, 0.1e-3]),
-                r_other=np.array([1e-3, 0, 1e-3, 1e-3]), strength=np.full(4, s),
-                growing=np.array([0, 0, 0, 0]))
-    a = assess(**rows, e_star=e_star, cylinder_radius=0.02, d_limit=0.5e-3)
-    assert list(a.id) == [1, 2, 3]
+def _scene():
+    """Particle 1 (r 1 mm) on the bottom plate and against particle 2 (r 1 mm, a fragment of
+    7); particle 3 (r 0.1 mm, below d_limit) on the plate; particle 4 (r 1 mm) against the
+    side wall (Rc 20 mm)."""
+    n = 4
+    p = ParticleState(id=np.arange(1, 5), position=np.zeros((n, 3)), velocity=np.zeros((n, 3)),
+                      omega=np.zeros((n, 3)), radius=np.array([1e-3, 1e-3, 0.1e-3, 1e-3]),
+                      mass=np.ones(n), generation=np.zeros(n, np.int64),
+                      parent=np.array([0, 7, 0, 0]), strength=np.full(n, 3e9),
+                      growing=np.zeros(n, np.int64))
+    f_plate = limit_force(3e9, 1e-3, E_QUARTZ)      # grain 1 on the plate at its limit
+    c = ContactTable(id1=np.array([1, 1, 3, 4]), id2=np.array([2, WALL_BOTTOM, WALL_BOTTOM, WALL_SIDE]),
+                     normal_force=np.array([0.1, 1.01, 5.0, 0.5]) * f_plate,
+                     normal=np.tile([0, 0, 1.0], (4, 1)), point=np.zeros((4, 3)))
+    return p, c, f_plate
+
+
+def test_contact_ends_see_each_contact_from_both_sides():
+    p, c, _ = _scene()
+    ends = contact_ends(c, p, {WALL_BOTTOM: np.inf, WALL_SIDE: -20e-3})
+    # 1 pair contact x 2 ends + 3 wall contacts
+    assert len(ends) == 5
+    assert list(ends.pid) == [1, 2, 1, 3, 4]
+    assert list(ends.other) == [2, 1, WALL_BOTTOM, WALL_BOTTOM, WALL_SIDE]
+    assert list(ends.parent) == [0, 7, 0, 0, 0] and list(ends.parent_other) == [7, 0, 0, 0, 0]
+    assert ends.r_other[-1] == -20e-3 and ends.r_other[-2] == np.inf and ends.r_other[0] == 1e-3
+
+
+@pytest.mark.parametrize("area_radius", ["contact", "particle"])
+def test_assess_picks_the_worst_contact_and_respects_limits(area_radius):
+    p, c, f_plate = _scene()
+    crit = RussellWood(E_QUARTZ, d_limit=0.5e-3, area_radius=area_radius)
+    ends = contact_ends(c, p, {WALL_BOTTOM: np.inf, WALL_SIDE: -20e-3})
+    a = crit.assess(ends)
+    assert list(a.id) == [1, 2, 3, 4]
+    # grain 1: its plate contact at 1.01 F_lim (the pair contact is 0.1 F_plate; with R* = R/2
+    # its limit is a quarter, ratio 0.4 < 1.01)
     assert a.ratio[0] == pytest.approx(1.01) and a.other[0] == WALL_BOTTOM
-    # particle 2 sees 0.1 f_plate on a pair contact, whose R* is half: limit a quarter
-    assert a.ratio[1] == pytest.approx(0.4)
-    assert list(a.breaking) == [True, False, False]    # 3 is below d_limit
-    rows["growing"] = np.array([1, 1, 0, 0])
-    assert not assess(**rows, e_star=e_star, cylinder_radius=0.02, d_limit=0.5e-3).breaking.any()
+    assert a.ratio[1] == pytest.approx(0.4 if area_radius == "contact" else 0.1)
+    # grain 4 against the concave side wall: R* = 20/19 R with "contact", limit (20/19)^2 larger
+    assert a.ratio[3] == pytest.approx(0.5 / (20 / 19) ** 2 if area_radius == "contact" else 0.5)
+    assert list(a.breaking) == [True, False, False, False]    # 3 is below d_limit
+    ends.growing[:] = 1
+    assert not crit.assess(ends).breaking.any()
+    # contacts a caller ignores do not count in F_max
+    ends.growing[:] = 0
+    assert not crit.assess(ends, ignore=ends.other == WALL_BOTTOM).breaking[0]
+
+
+@pytest.mark.parametrize("area_radius", ["contact", "particle"])
+def test_force_floor_is_below_every_limit_of_a_breakable_particle(area_radius):
+    p, c, _ = _scene()
+    crit = RussellWood(E_QUARTZ, d_limit=0.5e-3, area_radius=area_radius)
+    floor = crit.force_floor(p)
+    ends = contact_ends(c, p, {WALL_BOTTOM: np.inf, WALL_SIDE: -20e-3})
+    a = crit.assess(ends)
+    assert np.all(floor <= a.force_limit[a.eligible] * (1 + 1e-12))
+    # particle convention: the floor is the smallest breakable grain's plate limit (1 mm here)
+    if area_radius == "particle":
+        assert floor == pytest.approx(limit_force(3e9, 1e-3, E_QUARTZ), rel=1e-12)
+
+
+def test_worst_per_particle():
+    rows = worst_per_particle(np.array([3, 1, 3, 1, 2]), np.array([0.5, 0.2, 0.9, 0.1, 0.3]))
+    assert list(rows) == [1, 4, 2]
 
 
 def test_weibull_option_reproduces_its_distribution():
@@ -87,51 +133,57 @@ def test_replacement_conserves_mass_momentum_and_fits_inside():
     assert np.max(np.abs(per_parent - mass) / mass) < 1e-14
     mom = (plan.mass[:, None] * plan.velocity).reshape(n, 21, 3).sum(axis=1)
     assert np.allclose(mom, mass[:, None] * vel, rtol=1e-13, atol=0)
-    # final volume equals the parent's volume
     v_final = (plan.radius_final ** 3).reshape(n, 21).sum(axis=1)
-    assert np.allclose(v_final, r ** 3, rtol=1e-13)
+    assert np.allclose(v_final, r ** 3, rtol=1e-13)         # the parent's volume again
     assert list(plan.ids[:3]) == [1000, 1001, 1002] and np.all(plan.generation == 1)
     assert np.all(plan.parent_of[:21] == 10)
-    # inscribed fragments stay inside their parent
     c = plan.position.reshape(n, 21, 3) - pos[:, None]
     reach = np.linalg.norm(c, axis=-1) + plan.radius_start.reshape(n, 21)
-    assert np.all(reach <= r[:, None] * (1 + 1e-12))
+    assert np.all(reach <= r[:, None] * (1 + 1e-12))        # inscribed: inside the parent
 
 
 def test_ramp_is_linear_and_stops_at_final():
     assert ramp_radius(1.0, 1.4, [0, 50, 100, 200], 100) == pytest.approx([1.0, 1.2, 1.4, 1.4])
 
 
+class _Walls:
+    """A cylinder container at fixed positions (what Cylinder reads from an engine)."""
+    def __init__(self, radius, z_bottom, z_top):
+        self.pos = dict(side=radius, bottom=z_bottom, top=z_top)
+
+    def wall_position(self, name):
+        return self.pos[name]
+
+
 def test_fragments_of_a_parent_in_a_wall_are_contracted_inside():
-    from pycrush.breakage.replacement import contract_fragments, fit_in_container
-    # parents of radius 1 mm: pressed 0.1 mm into the side wall (R 10 mm) and the bottom
-    # plate; squeezed 0.15 mm by both plates (gap 1.7 mm); free
+    from pycrush.protocols.container import Cylinder
+    # parents of radius 1 mm: pressed 0.1 mm into the side wall (R 10 mm) and the bottom plate;
+    # squeezed 0.15 mm by both plates (gap 1.7 mm); free
     cfg = study_configuration(45)
     rng = np.random.default_rng(0)
     centres = np.array([[8.9e-3 * np.cos(0.3), 8.9e-3 * np.sin(0.3), 0.9e-3],
-                        [0.0, 0.0, 0.85e-3 + 0.0], [3e-3, 0.0, 5e-3]])
-    z_top = 1.7e-3
-    z_top_free = 20e-3
+                        [0.0, 0.0, 0.85e-3], [3e-3, 0.0, 5e-3]])
     plan = plan_replacement(cfg, [1, 2, 3], centres, [1e-3] * 3, [1e-5] * 3, np.zeros((3, 3)),
                             np.zeros((3, 3)), [0, 0, 0], 100, rng)
     before = plan.position.copy(), plan.radius_start.copy()
-    # parent 2 between plates 0 and 1.7 mm; the others only see the bottom plate
-    new, k = fit_in_container(centres, [1e-3] * 3, 10e-3, 0.0, np.array([z_top_free, z_top, z_top_free]))
+    box = Cylinder(_Walls(10e-3, 0.0, 1.7e-3))
+    new, k = box.fit_inside(centres[:2], [1e-3] * 2)
+    free, k_free = Cylinder(_Walls(10e-3, 0.0, 20e-3)).fit_inside(centres[2:], [1e-3])
+    new, k = np.vstack([new, free]), np.r_[k, k_free]
     assert k[2] == 1.0 and np.array_equal(new[2], centres[2])
+    # squeezed between the plates: the largest sphere in a 1.7 mm gap has R' = 0.85 mm
     assert k[0] < 1.0 and k[1] == pytest.approx(0.85)
     moved = contract_fragments(plan, centres, new, k)
     x, r = plan.position, plan.radius_start
-    z_tops = np.where(plan.parent_of == 2, z_top, z_top_free)
+    z_tops = np.where(plan.parent_of == 3, 20e-3, 1.7e-3)
     assert np.all(np.hypot(x[:, 0], x[:, 1]) + r <= 10e-3 * (1 + 1e-12))
     assert np.all(x[:, 2] - r >= -1e-15) and np.all(x[:, 2] + r <= z_tops + 1e-15)
-    # a contraction keeps the fragments of a parent clear of each other and inside the parent
     for pid, c in zip((1, 2, 3), centres):
         sel = plan.parent_of == pid
         xs, rs = x[sel], r[sel]
         d = np.linalg.norm(xs[:, None] - xs[None], axis=2) + np.eye(len(rs))
-        assert np.all(d >= (rs[:, None] + rs[None]) * (1 - 1e-9))
+        assert np.all(d >= (rs[:, None] + rs[None]) * (1 - 1e-9))   # no new overlap
         assert np.all(np.linalg.norm(xs - c, axis=1) + rs <= 1e-3 * (1 + 1e-9))
     assert np.array_equal(moved, plan.parent_of != 3)
     assert np.array_equal(x[plan.parent_of == 3], before[0][plan.parent_of == 3])
-    # final radii (and so masses) are unchanged
-    assert np.allclose(plan.radius_final, before[1] * cfg.expansion_factor)
+    assert np.allclose(plan.radius_final, before[1] * cfg.expansion_factor)   # masses unchanged

@@ -119,3 +119,27 @@ def test_a_file_without_a_specimen_is_refused(tmp_path, text, found):
     with pytest.raises(ConfigError, match=rf"no \[specimen\] table \({re.escape(found)}\)") as exc:
         load_config(cfg)
     assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("name", ["o'brien", 'say "hi"', "back\\slash", "tab\there"])
+def test_strings_with_quotes_survive_the_written_configuration(name, tmp_path):
+    """The resolved config.toml must be valid TOML for any string (it is what --resume and a
+    study's variants read back)."""
+    cfg = config_from_dict({"run": {"name": name, "templates": str(tmp_path / name)}})
+    again = config_from_dict(tomllib.loads(to_toml(cfg)))
+    assert again.run.name == name and again.run.templates == str(tmp_path / name)
+
+
+def test_protocol_table_selects_a_protocol_and_validates_its_keys():
+    cfg = config_from_dict({"protocol": {"name": "single_grain", "grains": 12},
+                            "breakage": {"enabled": True}})
+    assert cfg.protocol.name == "single_grain" and cfg.protocol.params.grains == 12
+    assert config_from_dict({}).protocol.name == "oedometer"
+    with pytest.raises(ConfigError, match=r"\[protocol\]\.name = 'shear': must be one of 'oedometer'"):
+        config_from_dict({"protocol": {"name": "shear"}})
+    with pytest.raises(ConfigError, match=r"\[protocol\]\.grains = 0: must be a int in \[1, 100000\]"):
+        config_from_dict({"protocol": {"name": "single_grain", "grains": 0}})
+    with pytest.raises(ConfigError, match=r"\[protocol\]\.grains: unknown key; allowed keys: none$"):
+        config_from_dict({"protocol": {"grains": 5}})      # the oedometer has no such key
+    # round trip through the written file
+    assert config_from_dict(tomllib.loads(to_toml(cfg))).as_dict() == cfg.as_dict()

@@ -2,14 +2,15 @@ import numpy as np
 import pytest
 
 from pycrush.mechanics import cylinder_volume, rayleigh_timestep, sphere_volume, void_ratio
-from pycrush.protocol.packing import PackingError, place_in_cylinder, sample_diameters
+from pycrush.protocols.packing import PackingError, place_in_cylinder, sample_diameters
 
 
 def test_rayleigh_timestep_by_hand():
-    # pi * 1.25e-3 * sqrt(2650 / 3e9) / (0.1631 * 0.3 + 0.8766)
-    hand = 3.14159265358979 * 1.25e-3 * (2650 / 3e9) ** 0.5 / 0.92553
-    assert rayleigh_timestep(1.25e-3, 2650, 3e9, 0.3) == pytest.approx(hand, rel=1e-12)
-    assert rayleigh_timestep(1.25e-3, 2650, 3e9, 0.3) == pytest.approx(4.0e-6, rel=0.01)
+    # pi x 1.25e-3 m x sqrt(2650 / 3e9) s/m = 1.16708e-6 x ... : 3.6908e-6 / 0.92553 = 3.9878e-6 s
+    assert rayleigh_timestep(1.25e-3, 2650, 3e9, 0.3) == pytest.approx(3.9878e-6, rel=1e-4)
+    # limit cases: proportional to the radius and to sqrt(density / G)
+    assert rayleigh_timestep(2.5e-3, 2650, 3e9, 0.3) == pytest.approx(2 * 3.9878e-6, rel=1e-4)
+    assert rayleigh_timestep(1.25e-3, 4 * 2650, 3e9, 0.3) == pytest.approx(2 * 3.9878e-6, rel=1e-4)
 
 
 def test_void_ratio_from_volumes():
