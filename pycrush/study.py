@@ -127,9 +127,13 @@ def run_study(study_file: str | Path, jobs: int = 1, mpi: int = 1, resume: bool 
         while not all(f.done() for f in futures.values()):
             time.sleep(1.0 if quiet else 10.0)
             if not quiet:
-                for n, f in futures.items():
-                    state = "done" if f.done() else _last_progress(study_dir / "logs" / f"config_{n}.log")
-                    say(f"study: config_{n}: {state}")
+                done = [n for n, f in futures.items() if f.done()]
+                running = [n for n, f in futures.items() if f.running()]
+                queued = [n for n in futures if n not in done and n not in running]
+                say(f"study: {len(done)} done, {len(running)} running, {len(queued)} queued"
+                    + (f" ({', '.join(f'config_{n}' for n in queued)})" if queued else ""))
+                for n in running:
+                    say(f"study: config_{n}: {_last_progress(study_dir / 'logs' / f'config_{n}.log')}")
         for n, f in futures.items():
             results[n] = f.result()[1]
     failed = {n: rc for n, rc in results.items() if rc != 0}

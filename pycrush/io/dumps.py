@@ -36,8 +36,14 @@ def read_atom_dump(path: str | Path) -> ParticleState:
         u = mda.Universe(str(path), topology_format="LAMMPSDUMP", format="LAMMPSDUMP",
                          additional_columns=True)
         ts = u.trajectory[0]
-    data = ts.data
-    missing = [c for c in ("radius", "mass", "i_generation", "i_parent") if c not in data]
+    data = dict(ts.data)
+    # columns are named generation, parent, strength, growing (dumps written before
+    # 2026-12-13 used LAMMPS' i_/d_ names: read those too)
+    for name in ("generation", "parent", "strength", "growing"):
+        for old in (f"i_{name}", f"d_{name}"):
+            if name not in data and old in data:
+                data[name] = data[old]
+    missing = [c for c in ("radius", "mass", "generation", "parent") if c not in data]
     if missing:
         raise ValueError(f"{path}: dump lacks column(s) {', '.join(missing)}")
     n = u.atoms.n_atoms
@@ -49,5 +55,5 @@ def read_atom_dump(path: str | Path) -> ParticleState:
     return ParticleState(id=np.asarray(u.atoms.ids, np.int64), position=position,
                          velocity=velocity, omega=np.asarray(omega, float),
                          radius=get("radius", float), mass=get("mass", float),
-                         generation=get("i_generation", np.int64), parent=get("i_parent", np.int64),
-                         strength=get("d_strength", float), growing=get("i_growing", np.int64)).sorted()
+                         generation=get("generation", np.int64), parent=get("parent", np.int64),
+                         strength=get("strength", float), growing=get("growing", np.int64)).sorted()

@@ -23,6 +23,10 @@ from .base import Protocol, finite, servo_speed
 from .container import Cylinder
 from .packing import place_in_cylinder, sample_diameters
 
+# a target void ratio that locks in more than this x the consolidation stress is beyond the
+# packing's jamming point (the paper specimen: 3.3 MPa = 33 x at e = 0.63; 10 kPa at e = 0.73)
+LOCKED_IN_WARNING = 10.0
+
 SNAPSHOT_UNITS = {
     "index": "", "step": "", "time": "s", "displacement": "m", "strain": "",
     "height": "m", "stress_top": "Pa", "stress_bottom": "Pa", "stress_vertical": "Pa",
@@ -175,6 +179,14 @@ class Oedometer(Protocol):
         prog.done(f"{n} particles, e = {e:.4f} (target {s.void_ratio:g}); "
                   f"stress after expansion: plates {st['vertical'] / 1e3:.1f} kPa, "
                   f"side {st['side'] / 1e3:.1f} kPa")
+        locked = self.stage_reports["prepare"]["mean_stress"] / cfg.consolidation.stress
+        if locked > LOCKED_IN_WARNING:
+            driver.warn(f"[specimen].void_ratio = {s.void_ratio:g} is denser than this packing "
+                        f"reaches without locking in stress: after expansion the mean stress is "
+                        f"{self.stage_reports['prepare']['mean_stress'] / 1e6:.3g} MPa, {locked:.0f} x "
+                        f"the consolidation stress; consolidation will let it loosen, so loading "
+                        f"starts at a larger void ratio (reported at the end of consolidation, in "
+                        f"the closing line and in the report)")
 
     # ------------------------------------------------------------------ stage 2
     def consolidate(self, driver, resume=None) -> None:
@@ -223,8 +235,8 @@ class Oedometer(Protocol):
             void_ratio=e, height=h, radius=box.radius, steps=steps,
             settle_time=engine.time - t_begin, kinetic_energy=engine.kinetic_energy())
         prog.done(f"plates {st / 1e3:.1f}/{sb / 1e3:.1f} kPa after {steps} steps "
-                  f"({(engine.time - t_begin) * 1e3:.2f} ms simulated); e = {e:.4f}, "
-                  f"h = {h * 1e3:.3f} mm, K0 = {k0:.2f}")
+                  f"({(engine.time - t_begin) * 1e3:.2f} ms simulated); e = {e:.4f} (target after "
+                  f"expansion {self.cfg.specimen.void_ratio:g}), h = {h * 1e3:.3f} mm, K0 = {k0:.2f}")
 
     # ------------------------------------------------------------------ stage 3
     def compress(self, driver, resume=None) -> None:

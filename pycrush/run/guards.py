@@ -1,12 +1,12 @@
 """The guards hook: a run that went numerically wrong stops with one line naming the cause.
 
-Every ``[compression].chunk_steps`` steps (and at every snapshot):
+Every ``[compression].chunk_steps`` steps (and at every snapshot), in this order:
 - finite: the walls' stresses and the kinetic energy are finite;
+- containment: every centre is inside the container (a region wall pushes only what is
+  inside it, so a grain that got past a wall would fly off unseen until it left the box);
 - energy: the kinetic energy stays below ``[numerics].kinetic_energy_limit`` x the energy
   available (wall work since the stage began + fragment growth work + the kinetic and
-  elastic energy at its start): more is a blow-up;
-- containment: every centre is inside the container (a region wall pushes only what is
-  inside it, so a grain that got past a wall would fly off unseen until it left the box).
+  elastic energy at its start): more is a blow-up.
 """
 from __future__ import annotations
 
@@ -65,9 +65,10 @@ class GuardsHook(Hook):
 
     def check(self, ctx: StageContext, particles=None) -> None:
         stresses = ctx.container.stresses()
-        self.finite(ctx, *stresses.values())
-        self.energy(ctx)
+        self.finite(ctx, *stresses.values(), ctx.engine.kinetic_energy())
+        # an escaped grain is the clearer diagnosis of a blow-up: before the energy
         self.contained(ctx, particles if particles is not None else ctx.engine.particles())
+        self.energy(ctx)
 
     @staticmethod
     def finite(ctx: StageContext, *values: float) -> None:

@@ -7,34 +7,50 @@ from pycrush.io.store import read_attrs as _read_attrs, read_table as _read_tabl
 DATA = Path(__file__).resolve().parent.parent / "data"
 
 
+def pytest_collection_modifyitems(items):
+    for item in items:                      # every test here runs LAMMPS
+        item.add_marker(pytest.mark.lammps)
+
+
+@pytest.fixture(params=[0, pytest.param(1, marks=pytest.mark.slow),
+                        pytest.param(2, marks=pytest.mark.slow),
+                        pytest.param(3, marks=pytest.mark.slow)], ids=lambda s: f"jitter{s}")
+def jitter_seed(request):
+    """0: the scene as placed (default run); 1-3 (``-m slow``): every centre moved at random
+    by up to 2 % of the smallest radius, to show the outcome does not hinge on exact
+    positions or on this machine's rounding."""
+    return request.param
+
+
 @pytest.fixture(scope="session")
 def tiny_config_path():
     return DATA / "tiny.toml"
 
 
+def _run(cfg_path, run_dir):
+    from pycrush.config import load_config
+    from pycrush.run import make_driver
+    cfg = load_config(cfg_path)
+    driver = make_driver(cfg, run_dir, progress=False)
+    summary = driver.run()
+    return cfg, driver, summary
+
+
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory, tiny_config_path):
-    """One full prepare-consolidate-compress run of the tiny specimen, shared by tests."""
-    from pycrush.config import load_config
-    from pycrush.protocol.oedometer import OedometerTest
+    """One full prepare-consolidate-compress run of the tiny random specimen (no breakage),
+    shared by tests that assert what does not depend on its trajectory."""
     run_dir = tmp_path_factory.mktemp("tiny_run")
-    cfg = load_config(tiny_config_path)
-    test = OedometerTest(cfg, run_dir, progress=False)
-    summary = test.run()
-    return dict(cfg=cfg, run_dir=run_dir, summary=summary, test=test)
+    cfg, driver, summary = _run(tiny_config_path, run_dir)
+    return dict(cfg=cfg, run_dir=run_dir, summary=summary, driver=driver)
 
 
 @pytest.fixture(scope="session")
 def breakage_run(tmp_path_factory):
-    from pycrush.config import load_config
-    from pycrush.protocol.oedometer import OedometerTest
-    cfg = load_config(DATA / "tiny_breakage.toml")
+    """The tiny random specimen with breakage (tests/data/tiny_breakage.toml)."""
     run_dir = tmp_path_factory.mktemp("breakage")
-    test = OedometerTest(cfg, run_dir, progress=False)
-    test.run()
+    cfg, driver, summary = _run(DATA / "tiny_breakage.toml", run_dir)
     h5 = run_dir / "results.h5"
-    return dict(cfg=cfg, test=test, run_dir=run_dir, comp=_read_table(h5, "compression"),
-                events=_read_table(h5, "events"), checks=_read_table(h5, "checks"),
-                attrs=_read_attrs(h5, "run"))
-
-
+    return dict(cfg=cfg, driver=driver, run_dir=run_dir, summary=summary,
+                comp=_read_table(h5, "compression"), events=_read_table(h5, "events"),
+                checks=_read_table(h5, "checks"), attrs=_read_attrs(h5, "run"))

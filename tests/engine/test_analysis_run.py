@@ -7,11 +7,10 @@ from pycrush.analysis.run import analyze_run, load_analysis
 from pycrush.cli import main
 from pycrush.io.dumps import read_atom_dump
 
-pytestmark = pytest.mark.lammps
 
 
 def test_dump_round_trips_ids_radii_generations(breakage_run):
-    run_dir, test = breakage_run["run_dir"], breakage_run["test"]
+    run_dir = breakage_run["run_dir"]
     last = sorted((run_dir / "snapshots").glob("atoms.*"))[-1]
     p = read_atom_dump(last)
     raw = np.loadtxt(last, skiprows=9)
@@ -20,7 +19,7 @@ def test_dump_round_trips_ids_radii_generations(breakage_run):
     raw = raw[order]
     assert np.array_equal(p.id, raw[:, cols.index("id")].astype(int))
     assert np.allclose(p.radius, raw[:, cols.index("radius")], rtol=1e-12)
-    assert np.array_equal(p.generation, raw[:, cols.index("i_generation")].astype(int))
+    assert np.array_equal(p.generation, raw[:, cols.index("generation")].astype(int))
     assert np.allclose(p.position[:, 2], raw[:, cols.index("z")], rtol=0, atol=1e-9)
     assert p.generation.max() >= 1
 

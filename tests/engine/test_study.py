@@ -12,7 +12,6 @@ from pycrush import study as study_mod
 from pycrush.config import ConfigError
 from pycrush.io.store import read_table
 
-pytestmark = pytest.mark.lammps
 STUDY = Path(__file__).parent.parent / "data" / "tiny_study.toml"
 
 
@@ -65,7 +64,7 @@ def test_a_failing_variant_does_not_stop_the_others(tmp_path, monkeypatch, root)
     templates = tmp_path / "templates"
     shutil.copytree(root / "templates", templates)
     with open(templates / "compress.lmp", "a") as fh:   # LAMMPS refuses this at compression
-        fh.write("fix pc_broken all no_such_fix_style\n")
+        fh.write("unfix no_such_fix\n")
 
     def broken(cfg, n):
         v = real_variant(cfg, n)
@@ -77,7 +76,7 @@ def test_a_failing_variant_does_not_stop_the_others(tmp_path, monkeypatch, root)
     assert res["finished"] == [4] and list(res["failed"]) == [45]
     assert (tmp_path / "s" / "config_4" / "summary.json").is_file()
     log = (tmp_path / "s" / "logs" / "config_45.log").read_text()
-    assert "run failed" in log and "no_such_fix_style" in log
+    assert "run failed" in log and "no_such_fix" in log and "compress.lmp:" in log
     assert (tmp_path / "s" / "config_45" / "results.h5").is_file()    # files so far are kept
 
 

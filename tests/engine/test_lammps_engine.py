@@ -1,0 +1,133 @@
+"""LammpsEngine: the contract on LAMMPS, errors, and the LAMMPS pitfalls pycrush handles."""
+import numpy as np
+import pytest
+
+from pycrush.engine import EngineError, LostAtomsError
+from pycrush.engine.lammps import LammpsEngine
+from pycrush.templates import render
+from scenes import config, hex_layer, placed_driver
+
+SETUP = """
+units si
+atom_style sphere 1
+atom_modify map array
+boundary f f f
+comm_modify vel yes
+region box block -0.01 0.01 -0.01 0.01 -0.01 0.01 units box
+create_box 1 box
+fix pc_state all property/atom i_generation i_parent d_strength i_growing ghost yes
+pair_style granular
+pair_coeff * * hertz/material 7.8e9 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji
+fix nve all nve/sphere
+timestep 1e-7
+thermo_modify lost error
+"""
+
+
+def test_engine_creates_particles_and_reads_them_back(tmp_path):
+    with LammpsEngine(tmp_path) as s:
+        s.check_styles()
+        s.commands(SETUP)
+        s.create_particles([7, 3], [[0, 0, 0.001], [0, 0, -0.001]], radius=[0.0011, 0.0010],
+                           mass=[1e-5, 2e-5], generation=[2, 1], parent=[4, 0])
+        p = s.particles()
+        assert list(p.id) == [3, 7]
+        assert np.allclose(p.radius, [0.0010, 0.0011]) and np.allclose(p.mass, [2e-5, 1e-5])
+        assert list(p.generation) == [1, 2] and list(p.parent) == [0, 4]
+        s.run(1)
+        c = s.contacts()
+        assert len(c) == 1 and c.normal_force[0] > 0
+        # contacts read after a deletion (no run since) must not show the deleted particle:
+        # LAMMPS' computes keep the last step's table until something recomputes it
+        s.create_particles([9], [[0, 0.00205, 0.001]], radius=[0.0011], mass=[1e-5])
+        s.delete_particles([3])
+        assert s.natoms == 2
+        c = s.contacts()
+        assert 3 not in c.id1 and 3 not in c.id2
+        assert len(c) == 1 and {int(c.id1[0]), int(c.id2[0])} == {7, 9}
+    assert (tmp_path / "lammps_input.lmp").read_text().count("pair_style granular") == 1
+
+
+def test_lost_atom_and_bad_command_raise_one_line_naming_the_template(tmp_path):
+    (tmp_path / "bad.lmp").write_text("# a template with a typo on line 2\nfix_typo 1 2\n")
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.create_particles([1], [[0, 0, 0.0]], radius=[0.001], mass=[1e-5],
+                           velocity=[[0, 0, 1000.0]])
+        with pytest.raises(LostAtomsError, match="escaped"):
+            s.run(1000)
+        with pytest.raises(EngineError, match=r"bad\.lmp:2: LAMMPS: .*Unknown command") as exc:
+            s.commands(render(["bad"], {}, tmp_path))
+        assert "\n" not in str(exc.value)
+
+
+def test_check_input_finds_unknown_commands_and_styles_before_a_run(tmp_path):
+    (tmp_path / "late.lmp").write_text("thermo 100\nfix f1 all no_such_fix 1\nmystery_command 3\n"
+                                       "pair_style granular\n")
+    with LammpsEngine(None) as s:
+        problems = s.check_input(render(["late"], {}, tmp_path))
+    assert problems == [f"{tmp_path / 'late.lmp'}:2: this LAMMPS has no fix style 'no_such_fix'",
+                        f"{tmp_path / 'late.lmp'}:3: unknown LAMMPS command 'mystery_command'"]
+
+
+def test_a_re_issued_pair_style_is_run_with_a_setup(tmp_path):
+    """docs/lammps-pitfalls.md 12: after a stage's contact law is sent again, a 'run pre no'
+    computes tangential forces from stale state (two sheared spheres gave 4.2e-4 N instead
+    of 1.9e-2 N, and another value from the next LAMMPS instance in the same process: not
+    reproducible, so not asserted here). pycrush follows every input with a 'pre yes' run."""
+    # pycrush: every pair_coeff (a stage's contact law) is followed by a 'pre yes' run
+    cfg = config(compression={"plate_speed_m_s": 0.02, "displacement_mm": 0.1,
+                              "snapshot_interval_mm": 0.1})
+    placed_driver(cfg, tmp_path, *hex_layer(1.5e-3), engine="lammps").run()
+    lines = [l.strip() for l in (tmp_path / "lammps_input.lmp").read_text().splitlines()
+             if l.strip() and not l.startswith("#")]
+    sent = [k for k, l in enumerate(lines) if l.startswith("pair_coeff")]
+    assert len(sent) >= 2
+    runs = [next((l for l in lines[k:] if l.startswith("run ")), None) for k in sent]
+    assert sum(r is not None for r in runs) >= 2          # (the last reload may run no more)
+    for first_run in filter(None, runs):
+        assert "pre yes" in first_run or first_run.startswith("run 0"), first_run
+
+
+class ReadContacts:
+    """A hook that reads the whole contact table after every chunk (a snapshot's work)."""
+    name = "reader"
+
+    def __getattr__(self, name):              # every other hook method: nothing
+        from pycrush.run.hooks import Hook
+        return getattr(Hook(), name)
+
+    def after_chunk(self, ctx, steps):
+        ctx.engine.contacts()
+
+
+def test_reading_contacts_does_not_change_the_trajectory(tmp_path):
+    """Measuring is not perturbing: a run that reads every contact after every chunk ends
+    bit-identical to one that does not (it did not, while a pair style ran unset up)."""
+    cfg = config(compression={"plate_speed_m_s": 0.02, "displacement_mm": 0.2,
+                              "snapshot_interval_mm": 0.1, "chunk_steps": 50})
+    finals = []
+    for hooks in ([], [ReadContacts()]):
+        out = tmp_path / f"h{len(hooks)}"
+        out.mkdir()
+        d = placed_driver(cfg, out, *hex_layer(1.5e-3), engine="lammps", hooks=hooks)
+        d.run()
+        from pycrush.io.store import read_table
+        finals.append(read_table(out / "results.h5", "compression")["stress_vertical"])
+    np.testing.assert_array_equal(finals[0], finals[1])
+
+
+def test_dumps_carry_the_global_step_and_plain_column_names(tmp_path):
+    """OVITO orders frames by TIMESTEP: it is the run's step, not LAMMPS' counter (which
+    restarts at every reload); per-atom columns are named generation, parent, ..."""
+    cfg = config(compression={"plate_speed_m_s": 0.02, "displacement_mm": 0.2,
+                              "snapshot_interval_mm": 0.1})
+    placed_driver(cfg, tmp_path, *hex_layer(1.5e-3), engine="lammps").run()
+    from pycrush.io.store import read_table
+    steps = read_table(tmp_path / "results.h5", "compression")["step"]
+    for k, step in enumerate(steps):
+        lines = (tmp_path / "snapshots" / f"atoms.{k:04d}.lammpstrj").read_text().splitlines()
+        assert lines[0] == "ITEM: TIMESTEP" and int(lines[1]) == step
+        header = next(l for l in lines if l.startswith("ITEM: ATOMS")).split()[2:]
+        assert header[-4:] == ["generation", "parent", "strength", "growing"]
+    assert steps[-1] > steps[1] > 0 and len(set(steps)) == len(steps)

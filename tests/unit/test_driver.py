@@ -1,0 +1,224 @@
+"""The driver, the servo, the breakage hook's bookkeeping, checkpoints and the guards on the
+numpy fake engine: no LAMMPS, about a second each. Scenes are hand-placed (tests/scenes.py);
+the fake's linear springs make every outcome here a matter of arithmetic, not of chaos."""
+import json
+
+import numpy as np
+import pytest
+
+from pycrush.breakage.criterion import limit_force
+from pycrush.breakage.strength import size_strength
+from pycrush.io.store import read_table
+from pycrush.mechanics import effective_modulus
+from pycrush.run import Hook, RunFailed
+from pycrush.run.driver import Driver
+from scenes import PlacedOedometer, config, fake_factory, placed_driver, square_layer
+
+R = 1e-3          # grain radius [m]
+K = 1e6           # fake contact stiffness [N/m]
+
+
+def _grain_cfg(**breakage):
+    return config(compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
+                               "snapshot_interval_mm": 0.2},
+                  breakage={"enabled": True, "configuration": 4, "check_interval": 5,
+                            "ramp_steps": 200, "ramp_update_every": 10, "comminution_limit": 0.1,
+                            **breakage})
+
+
+def _run_grain(tmp_path, **breakage):
+    cfg = _grain_cfg(**breakage)
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K)
+    d.run()
+    return cfg, d
+
+
+def test_snapshots_land_exactly_on_their_displacements(tmp_path):
+    cfg = config(compression={"plate_speed_m_s": 0.05})
+    centres, radii = square_layer(2, R)
+    d = placed_driver(cfg, tmp_path, centres, radii)
+    summary = d.run()
+    comp = read_table(tmp_path / "results.h5", "compression")
+    assert summary["complete"] and list(comp["index"]) == [0, 1, 2]
+    # the time step is lowered so that the plates land on 0, 0.25 and 0.5 mm to round-off
+    np.testing.assert_allclose(comp["displacement"], [0.0, 0.25e-3, 0.5e-3], rtol=0, atol=1e-15)
+    assert np.all(comp["timestep"] <= d.timestep_for(R) * (1 + 1e-12))
+    # four grains of r = 1 mm pressed by the plates 0.25 mm (0.125 mm each): F = k delta per
+    # contact, the stress follows sigma = 4 k delta / (pi R_cyl^2) exactly (linear springs)
+    delta = comp["displacement"] / 2
+    np.testing.assert_allclose(comp["stress_vertical"][1:], 4 * K * delta[1:] / (np.pi * 0.01 ** 2),
+                               rtol=2e-3)
+
+
+def test_servo_consolidates_both_plates_to_the_target(tmp_path):
+    cfg = config(consolidation={"stress_kpa": 100.0, "tolerance": 0.02, "chunk_steps": 200})
+    centres, radii = square_layer(2, R)
+    centres[:, 2] -= 0.02e-3                  # pressed 20 um into the bottom plate: preloaded
+    d = placed_driver(cfg, tmp_path, centres, radii, consolidate=True)
+    d.run(stop_after="consolidate")
+    rep = d.protocol.stage_reports["consolidate"]
+    for key in ("stress_bottom", "stress_top"):
+        assert rep[key] == pytest.approx(1e5, rel=0.02)
+    # the plates are left at rest where the target holds
+    assert d.engine is None
+    state = json.loads((tmp_path / "checkpoint.json").read_text())
+    assert state["stage"] == "consolidate"
+    assert all(w["v"] == 0.0 for w in state["walls"].values())
+
+
+def test_a_grain_breaks_at_its_limit_and_its_fragments_are_booked(tmp_path):
+    cfg, d = _run_grain(tmp_path)
+    b = cfg.breakage
+    f_lim = limit_force(size_strength(2 * R, b.strength, b.reference_diameter, b.weibull_modulus),
+                        R, effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio))
+    ev = read_table(tmp_path / "results.h5", "events")
+    first = {k: v[0] for k, v in ev.items()}
+    assert first["parent_id"] == 1 and first["generation"] == 0 and first["fragments"] == 4
+    assert first["force_limit"] == pytest.approx(f_lim, rel=1e-9)
+    # checked every 5 steps while the plates close at 0.1 m/s: F overshoots by < 1 %
+    assert f_lim <= first["force"] < 1.01 * f_lim
+    hook = d.hook("breakage")
+    comp = read_table(tmp_path / "results.h5", "compression")
+    # mass to round-off; particle count from the event log
+    assert np.all(np.abs(comp["mass_total"] / comp["mass_total"][0] - 1) < 1e-13)
+    assert comp["particles"][-1] == 1 + int(np.sum(ev["fragments"] - 1))
+    # every fragment names its parent and generation; ramps that ended left nothing growing
+    from pycrush.io.dumps import read_atom_dump
+    last = read_atom_dump(tmp_path / "snapshots" / f"atoms.{len(comp['index']) - 1:04d}.lammpstrj")
+    born = {int(f): (int(p), int(g)) for p, g, f0, m in zip(ev["parent_id"], ev["generation"],
+                                                            ev["first_fragment_id"], ev["fragments"])
+            for f in range(f0, f0 + m)}
+    for i, par, gen in zip(last.id, last.parent, last.generation):
+        assert (par, gen) == (born[int(i)][0], born[int(i)][1] + 1)
+    assert not hook.growing and not last.growing.any()
+    # a fragment that broke again did so only after its ramp (200 steps)
+    birth = {f: s for s, f0, m in zip(ev["step"], ev["first_fragment_id"], ev["fragments"])
+             for f in range(int(f0), int(f0) + m)}
+    assert all(s - birth[int(p)] >= 200 for s, p in zip(ev["step"], ev["parent_id"]) if int(p) in birth)
+    # the energy book: growth work booked, never negative
+    assert d.energy.growth_work > 0
+
+
+def test_fragments_grow_linearly_to_the_parents_volume(tmp_path):
+    """Snapshots every 10 um during a 2000-step ramp: every fragment's radius grows linearly
+    in steps to the radius of its own mass, s x inscribed x k (k <= 1 when
+    the parent was pressed into a plate), and its mass is fixed from the start."""
+    cfg = _grain_cfg(ramp_steps=2000)
+    cfg = cfg.__class__(**{**cfg.__dict__, "compression": cfg.compression.__class__(
+        plate_speed_m_s=0.05, displacement_mm=0.75, snapshot_interval_mm=0.01)})
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K)
+    d.run()
+    ev = read_table(tmp_path / "results.h5", "events")
+    comp = read_table(tmp_path / "results.h5", "compression")
+    from pycrush.io.dumps import read_atom_dump
+    ramp_start = ev["step"][0]
+    ages, shortfall, masses = [], [], []
+    for k in range(len(comp["index"])):
+        p = read_atom_dump(tmp_path / "snapshots" / f"atoms.{k:04d}.lammpstrj")
+        frag = p.parent == 1
+        if frag.any() and ramp_start < comp["step"][k]:
+            r_final = (3 * p.mass[frag] / (4 * np.pi * cfg.simulation_density)) ** (1 / 3)
+            ages.append(comp["step"][k] - ramp_start)
+            shortfall.append(1 - p.radius[frag] / r_final)        # per fragment
+            masses.append(np.sort(p.mass[frag]))
+    ages = np.array(ages)
+    shortfall = np.array(shortfall)
+    during = ages < 2000
+    assert during.sum() >= 4 and (~during).sum() >= 1
+    # linear ramp: shortfall = (1 - r0/r1) (1 - age/T); a snapshot follows the chunk whose end
+    # updated the radii, so age is the snapshot's own
+    per_fragment = shortfall[during] / (1 - ages[during] / 2000)[:, None]
+    # (dumps keep 10 digits of each radius)
+    np.testing.assert_allclose(per_fragment, np.broadcast_to(per_fragment[0], per_fragment.shape), rtol=1e-7)
+    assert np.all(per_fragment[0] > 0)
+    np.testing.assert_allclose(shortfall[~during], 0.0, atol=1e-9)    # final: the mass radius
+    np.testing.assert_array_equal(masses, np.broadcast_to(masses[0], np.shape(masses)))  # fixed masses
+    assert not d.hook("breakage").growing
+
+
+class Crash(Hook):
+    """Stops the process at a given snapshot (before its checkpoint), as a kill would."""
+    name = "crash"
+
+    def __init__(self, at):
+        self.at = at
+
+    def at_snapshot(self, ctx, snap):
+        if snap.index == self.at:
+            raise KeyboardInterrupt
+
+
+def test_a_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterrupted_one(tmp_path):
+    cfg = _grain_cfg()
+    top = 2 * R
+    full = tmp_path / "full"
+    full.mkdir()
+    placed_driver(cfg, full, [[0, 0, R]], [R], stiffness=K).run()
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        placed_driver(cfg, cut, [[0, 0, R]], [R], stiffness=K, hooks=[Crash(3)]).run()
+    assert json.loads((cut / "checkpoint.json").read_text())["snapshot"] == 2
+    resumed = Driver(cfg, cut, PlacedOedometer(cfg, [[0, 0, R]], [R]),
+                     engine_factory=fake_factory(cfg, top, stiffness=K), progress=False)
+    assert resumed.run(start_from=cut)["complete"]
+    for table in ("compression", "events", "checks"):
+        a, b = read_table(full / "results.h5", table), read_table(cut / "results.h5", table)
+        for k in a:
+            if k != "wall_time":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
+
+
+class Sabotage(Hook):
+    """At the first chunk: push a grain out of the container, or give it a NaN velocity."""
+    name = "sabotage"
+
+    def __init__(self, how):
+        self.how, self.done = how, False
+
+    def after_chunk(self, ctx, steps):
+        if self.done:
+            return
+        self.done = True
+        if self.how == "escape":
+            ctx.engine.set_per_atom([1], position=[[0.0, 0.0, -0.2e-3]])
+        elif self.how == "kick":
+            ctx.engine.set_per_atom([1], velocity=[[1.0, 0.0, 0.0]])
+        else:
+            ctx.engine.set_per_atom([1], velocity=[[np.nan, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("how, message", [("escape", "particle 1 escaped the container"),
+                                          ("nan", "NaN")])
+def test_guards_stop_an_escape_or_a_nan_with_one_line(tmp_path, how, message):
+    cfg = config(compression={"chunk_steps": 1})
+    d = placed_driver(cfg, tmp_path, *square_layer(2, R), hooks=[Sabotage(how)])
+    with pytest.raises(RunFailed, match=message) as exc:
+        d.run()
+    assert "\n" not in str(exc.value)
+    assert read_table(tmp_path / "results.h5", "compression")["index"].size >= 1   # files kept
+
+
+def test_guards_stop_a_kinetic_energy_above_the_energy_fed_in(tmp_path):
+    """A grain kicked sideways at 1 m/s: 5.5 uJ of kinetic energy that nothing fed in (the
+    walls fed about 1e-9 J by then)."""
+    cfg = config(numerics={"kinetic_energy_limit": 1.0}, compression={"chunk_steps": 50})
+    d = placed_driver(cfg, tmp_path, *square_layer(2, R), hooks=[Sabotage("kick")])
+    with pytest.raises(RunFailed, match=r"kinetic energy 5.\d+e-06 J exceeds 1 x the energy available"):
+        d.run()
+
+
+def test_warnings_are_kept_once_and_reach_the_summary(tmp_path, capsys):
+    """A 2-step ramp of a grain crushed between the plates: the fragments' kinetic energy
+    after the ramp is far above the energy fed in (warned, once, on stderr and in
+    summary.json), and they then fly out of the box: the run stops, the warning is kept."""
+    from pycrush.engine import LostAtomsError
+    cfg = _grain_cfg(ramp_steps=2, ramp_update_every=1)
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K)
+    with pytest.raises(LostAtomsError):
+        d.run()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert len(summary["warnings"]) == 1 and summary["warnings"] == d.warnings
+    assert "the ramp may be too short" in summary["warnings"][0]
+    assert capsys.readouterr().err.count("pycrush: warning:") == 1
+    assert not summary["complete"]
