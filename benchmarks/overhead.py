@@ -25,10 +25,11 @@ import time
 import tomllib
 from pathlib import Path
 
-from pycrush.breakage import criterion
-from pycrush.breakage.controller import BreakageController
+from pycrush.breakage.hook import BreakageHook
 from pycrush.config import config_from_dict
-from pycrush.protocol.oedometer import OedometerTest
+from pycrush.run import make_driver
+from pycrush.run.driver import Driver
+from pycrush.protocols import make_protocol
 
 
 def load(path: Path):
@@ -37,79 +38,65 @@ def load(path: Path):
     return config_from_dict(data, source=str(path))
 
 
-def instrumented(cfg) -> tuple[BreakageController, dict]:
-    """A controller whose check parts are timed."""
-    stats = dict(extract=0.0, assess=0.0, checks=0, full_checks=0, ends=0, replace=0.0,
-                 events=0, ramps=0.0, screen=0.0, screens=0)
-    b = BreakageController(cfg)
+class TimedBreakage(BreakageHook):
+    """The breakage hook with its parts timed: extraction (contact ends), criterion,
+    replacement, ramp updates, pre-screen."""
 
-    def assess_local(session, ends=None, _b=b):
-        if ends is None:     # extraction is timed where _candidates calls it
-            ends = session.local_contact_ends()
-        t1 = time.perf_counter()
-        a = criterion.assess(ends["pid"], ends["other"], ends["force"], ends["r_particle"],
-                             ends["r_other"], ends["strength"], ends["growing"],
-                             e_star=_b.e_star, cylinder_radius=cfg.specimen.radius,
-                             d_limit=_b.d_limit, area_radius=_b.b.area_radius)
-        stats["assess"] += time.perf_counter() - t1
-        stats["full_checks"] += 1
-        stats["ends"] += len(ends["pid"])
-        return a
+    def __init__(self, cfg):
+        super().__init__(cfg)
+        self.stats = dict(extract=0.0, assess=0.0, checks=0, full_checks=0, ends=0, replace=0.0,
+                          events=0, ramps=0.0, screen=0.0, screens=0)
+        assess = self.criterion.assess
 
-    original_ends = None
+        def timed_assess(ends, ignore=None):
+            t0 = time.perf_counter()
+            out = assess(ends, ignore)
+            self.stats["assess"] += time.perf_counter() - t0
+            self.stats["full_checks"] += 1
+            self.stats["ends"] += len(ends)
+            return out
+        self.criterion.assess = timed_assess
 
-    def timed_candidates(session, _orig=b._candidates):
-        nonlocal original_ends
-        if original_ends is None:
-            original_ends = session.local_contact_ends
-
-            def ends_timed():
-                t0 = time.perf_counter()
-                out = original_ends()
-                stats["extract"] += time.perf_counter() - t0
-                return out
-            session.local_contact_ends = ends_timed
-        return _orig(session)
-
-    def timed_check(test, _orig=b._check):
+    def _timed(self, key, fn, *a):
         t0 = time.perf_counter()
-        e0, a0 = stats["extract"], stats["assess"]
-        n = _orig(test)
-        stats["checks"] += 1
-        if n:
-            spent = time.perf_counter() - t0 - (stats["extract"] - e0) - (stats["assess"] - a0)
-            stats["replace"] += spent
-            stats["events"] += n
-        return n
-
-    def timed_ramps(test, _orig=b._update_ramps):
-        t0 = time.perf_counter()
-        _orig(test)
-        stats["ramps"] += time.perf_counter() - t0
-
-    def timed_screen(test, _orig=b._screened_out):
-        t0 = time.perf_counter()
-        out = _orig(test)
-        stats["screen"] += time.perf_counter() - t0
-        stats["screens"] += 1
+        out = fn(*a)
+        self.stats[key] += time.perf_counter() - t0
         return out
 
-    b._screened_out = timed_screen
-    b.assess_local = assess_local
-    b._candidates = timed_candidates
-    b._check = timed_check
-    b._update_ramps = timed_ramps
-    return b, stats
+    def _ends(self, ctx):
+        return self._timed("extract", super()._ends, ctx)
+
+    def _update_ramps(self, ctx):
+        return self._timed("ramps", super()._update_ramps, ctx)
+
+    def _screened_out(self, ctx):
+        self.stats["screens"] += 1
+        return self._timed("screen", super()._screened_out, ctx)
+
+    def _check(self, ctx):
+        t0 = time.perf_counter()
+        e0, a0 = self.stats["extract"], self.stats["assess"]
+        n = super()._check(ctx)
+        self.stats["checks"] += 1
+        if n:
+            spent = time.perf_counter() - t0 - (self.stats["extract"] - e0) - (self.stats["assess"] - a0)
+            self.stats["replace"] += spent
+            self.stats["events"] += n
+        return n
 
 
 def timed_compression(cfg, specimen: Path, out: Path):
-    breakage, stats = instrumented(cfg) if cfg.breakage.enabled else (None, {})
     out.mkdir(parents=True, exist_ok=True)
-    test = OedometerTest(cfg, out, breakage=breakage, progress=False)
+    driver = Driver(cfg, out, make_protocol(cfg), progress=False)
+    timed = None
+    if cfg.breakage.enabled:        # swap the plain breakage hook for the timed one
+        timed = TimedBreakage(cfg)
+        driver.hooks[0] = timed
     t0 = time.perf_counter()
-    test.run(start_from=specimen)
+    driver.run(start_from=specimen)
     wall = time.perf_counter() - t0
-    comp = test.stage_reports["compress"]
+    comp = driver.protocol.stage_reports["compress"]
+    stats = dict(timed.stats) if timed else {}
     stats["lammps_run"] = comp["lammps_run_time_since_start"]
     stats["compress_wall"] = comp["wall_time"]
     stats["steps"] = comp["steps"]
@@ -129,7 +116,7 @@ def main(argv=None) -> int:
     work = Path(tempfile.mkdtemp(prefix="pycrush-bench-"))
     spec_dir = work / "specimen"
     spec_dir.mkdir()
-    OedometerTest(base, spec_dir, progress=False).run(stop_after="consolidate")
+    make_driver(base, spec_dir, progress=False).run(stop_after="consolidate")
 
     variants = {
         "checked, pre-screen on": with_breakage(base, enabled=True, strength_mpa=1e7),

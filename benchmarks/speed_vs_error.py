@@ -105,13 +105,8 @@ def variant_config(base: dict, changes: dict) -> dict:
 
 
 def to_toml(data: dict) -> str:
-    lines = []
-    for section, values in data.items():
-        lines.append(f"[{section}]")
-        for k, v in values.items():
-            lines.append(f"{k} = {json.dumps(v)}")
-        lines.append("")
-    return "\n".join(lines)
+    import tomli_w
+    return tomli_w.dumps(data)
 
 
 def run(cmd: list[str], log: Path) -> None:

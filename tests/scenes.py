@@ -16,18 +16,24 @@ from pycrush.mechanics import sphere_volume
 from pycrush.protocols.oedometer import Oedometer
 from pycrush.run.driver import Driver
 
-JITTER = 0.02     # perturbed reruns move every centre by up to 2 % of the smallest radius
+JITTER = 0.002    # perturbed reruns: radii shrink and centres move by up to 0.2 % of a radius
 
 
-def jitter(centres, radii, seed: int, fraction: float = JITTER):
-    """Centres moved at random by up to ``fraction`` x the smallest radius (0 for seed 0),
-    then lifted so that nothing starts below the bottom plate."""
-    c = np.array(centres, float)
+def jitter(centres, radii, seed: int, fraction: float = JITTER, axes: str = "xyz"):
+    """A perturbed copy of a scene (the scene itself for seed 0): each grain shrinks by a
+    random 0.5-1 x ``fraction`` of its radius and its centre moves by at most that much along
+    ``axes``, so no contact is created that the scene did not have (the gap to every
+    neighbour and wall changes by at most what the radii lost). Returns (centres, radii)."""
+    c, r = np.array(centres, float), np.array(radii, float)
     if seed:
         rng = np.random.default_rng(seed)
-        c += rng.uniform(-1, 1, c.shape) * fraction * float(np.min(radii))
-        c[:, 2] = np.maximum(c[:, 2], np.asarray(radii, float))
-    return c
+        shrink = fraction * r * rng.uniform(0.5, 1.0, len(r))
+        step = rng.normal(size=c.shape)
+        step[:, [i for i, a in enumerate("xyz") if a not in axes]] = 0.0
+        step /= np.maximum(np.linalg.norm(step, axis=1), 1e-300)[:, None]
+        c += step * (shrink * rng.uniform(0, 1, len(r)))[:, None]
+        r -= shrink
+    return c, r
 
 
 class PlacedOedometer(Oedometer):
@@ -38,8 +44,8 @@ class PlacedOedometer(Oedometer):
         self.top = float(np.max(self.centres[:, 2] + self.radii))
 
     def setup(self, driver):
-        self._send(driver, "system", walls=dict(cylinder_radius=self.cfg.specimen.radius,
-                                                zbot0=0.0, ztop0=self.top))
+        self.send(driver, "system", walls=dict(cylinder_radius=self.cfg.specimen.radius,
+                                               zbot0=0.0, ztop0=self.top))
         from pycrush.protocols.container import Cylinder
         self.container = Cylinder(driver.engine)
         driver.engine.define_walls(self.container.walls)
@@ -54,7 +60,7 @@ class PlacedOedometer(Oedometer):
                                 generation=np.zeros(n, np.int64), parent=np.zeros(n, np.int64),
                                 strength=np.zeros(n), growing=np.zeros(n, np.int64))
         self.mass_initial = float(rho * sphere_volume(self.radii).sum())
-        self._send(driver, "consolidate")       # the loading contact law, velocities zero
+        self.send(driver, "consolidate")       # the loading contact law, velocities zero
         driver.set_timestep(driver.timestep_for(float(self.radii.min())))
         self.stage_reports["prepare"] = dict(particles=n)
 
@@ -108,3 +114,33 @@ def hex_layer(r: float, z: float | None = None):
     x = np.r_[0.0, 2 * r * np.cos(a)]
     y = np.r_[0.0, 2 * r * np.sin(a)]
     return np.column_stack([x, y, np.full(7, r if z is None else z)]), np.full(7, r)
+
+
+class Sabotage:
+    """A hook that, after the first chunk, pushes the outermost grain beyond the side wall
+    and sends it outwards ("escape"), gives it a NaN velocity ("nan"), or kicks it sideways
+    at 1 m/s ("kick")."""
+    name = "sabotage"
+
+    def __init__(self, how):
+        self.how, self.done = how, False
+
+    def __getattr__(self, name):              # every other hook method: the base's no-op
+        from pycrush.run.hooks import Hook
+        return getattr(Hook(), name)
+
+    def after_chunk(self, ctx, steps):
+        if self.done:
+            return
+        self.done = True
+        p = ctx.engine.particles()
+        k = int(np.argmax(np.hypot(p.position[:, 0], p.position[:, 1]) + 1e-9 * -p.id))
+        x, ids = p.position[k].copy(), p.id[k:k + 1]
+        unit = np.array([x[0], x[1], 0.0]) / max(np.hypot(x[0], x[1]), 1e-300)
+        if self.how == "escape":
+            x[:2] = unit[:2] * (ctx.container.radius + 0.2e-3)
+            ctx.engine.set_per_atom(ids, position=x[None], velocity=(0.5 * unit)[None])
+        elif self.how == "kick":
+            ctx.engine.set_per_atom(ids, velocity=[[1.0, 0.0, 0.0]])
+        else:
+            ctx.engine.set_per_atom(ids, velocity=np.full((1, 3), np.nan))

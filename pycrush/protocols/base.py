@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from ..config import Config
 from ..templates import RenderedInput, render
+from .container import Cylinder
 from .contact_law import contact_law
 
 
@@ -45,6 +46,7 @@ class Protocol:
         self.cfg = cfg
         self.stage_reports: dict[str, dict] = {}
         self.mass_initial: float | None = None
+        self.container = None
 
     # ---- templates
     def render(self, names: list[str], values: dict) -> RenderedInput:
@@ -74,9 +76,29 @@ class Protocol:
         """Fresh start: system input, walls; returns the container."""
         raise NotImplementedError
 
+    def send(self, driver, purpose: str, **state) -> None:
+        """Render the input ``purpose`` of :meth:`inputs` and send it to the engine."""
+        names, values = self.inputs(**state)[purpose]
+        driver.engine.commands(self.render(names, values))
+
+    def make_container(self, engine):
+        return Cylinder(engine)
+
     def reload(self, driver, restart, state: dict):
-        """Continue from a restart file (after ``engine.clear()``); returns the container."""
-        raise NotImplementedError
+        """Continue from a restart file: clear the engine, send the reload input with every
+        wall re-created where it is now (a moving region starts from its creation), restore
+        the clock and the walls' motion. Returns the container."""
+        engine = driver.engine
+        engine.clear()
+        now = {w: v["x0"] + v["v"] * (state["time"] - v["t0"]) for w, v in state["walls"].items()}
+        self.send(driver, "reload", timestep=state["dt"], restart_file=str(restart),
+                  walls=Cylinder.template_values(now))
+        engine.restart_clock(state["step"], state["time"])
+        self.container = self.make_container(engine)
+        engine.define_walls(self.container.walls)
+        engine.set_wall_state(state["walls"])
+        driver.set_container(self.container)
+        return self.container
 
     def run_stage(self, stage: str, driver, resume: dict | None) -> None:
         """Run ``stage`` (a method of that name taking the driver and the checkpoint state

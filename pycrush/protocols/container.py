@@ -37,6 +37,12 @@ class Cylinder:
     def __init__(self, engine):
         self.engine = engine
 
+    @staticmethod
+    def template_values(positions: dict[str, float]) -> dict[str, float]:
+        """Values of walls.lmp for walls at ``positions`` (name -> position)."""
+        return dict(cylinder_radius=positions["side"], zbot0=positions["bottom"],
+                    ztop0=positions["top"])
+
     # ---- geometry
     @property
     def radius(self) -> float:

@@ -47,14 +47,13 @@ class Oedometer(Protocol):
         super().__init__(cfg)
         s = cfg.specimen
         self.z_bottom0, self.z_top0 = 0.0, s.height   # plates at the start of loading
-        self.container: Cylinder | None = None
 
     # ------------------------------------------------------------------ templates
     def inputs(self, timestep: float | None = None, walls: dict | None = None,
                restart_file: str = "checkpoint.restart"):
         s, m, n = self.cfg.specimen, self.cfg.material, self.cfg.numerics
         dt = timestep if timestep is not None else stable_timestep(self.cfg, s.d_min / 2 * s.growth_start_fraction)
-        walls = walls or dict(cylinder_radius=s.radius, zbot0=0.0, ztop0=s.height)
+        walls = walls or Cylinder.template_values(dict(side=s.radius, bottom=0.0, top=s.height))
         grow_t, grow_v, wall_t, wall_v = self.contact_law(s.friction_during_growth)
         load_t, load_v, _, _ = self.contact_law(m.friction)
         margin = s.d_max
@@ -71,28 +70,11 @@ class Oedometer(Protocol):
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
         }
 
-    def _send(self, driver, purpose: str, **state) -> None:
-        names, values = self.inputs(**state)[purpose]
-        driver.engine.commands(self.render(names, values))
-
     # ------------------------------------------------------------------ life cycle
     def setup(self, driver) -> Cylinder:
-        self._send(driver, "system")
+        self.send(driver, "system")
         self.container = Cylinder(driver.engine)
         driver.engine.define_walls(self.container.walls)
-        return self.container
-
-    def reload(self, driver, restart, state: dict) -> Cylinder:
-        engine = driver.engine
-        engine.clear()
-        # every wall re-created where it is now (a moving region starts from its creation)
-        now = {w: v["x0"] + v["v"] * (state["time"] - v["t0"]) for w, v in state["walls"].items()}
-        self._send(driver, "reload", timestep=state["dt"], restart_file=str(restart),
-                   walls=dict(cylinder_radius=now["side"], zbot0=now["bottom"], ztop0=now["top"]))
-        engine.restart_clock(state["step"], state["time"])
-        self.container = Cylinder(engine)
-        engine.define_walls(self.container.walls)
-        engine.set_wall_state(state["walls"])
         return self.container
 
     def get_state(self) -> dict:
@@ -146,7 +128,7 @@ class Oedometer(Protocol):
         engine.create_particles(ids, centres, f0 * r_final, rho * sphere_volume(f0 * r_final),
                                 generation=np.zeros(n, np.int64), parent=np.zeros(n, np.int64),
                                 strength=np.zeros(n), growing=np.zeros(n, np.int64))
-        self._send(driver, "prepare")
+        self.send(driver, "prepare")
         prog = Progress("prepare", driver.progress_enabled)
         total, every, done = s.growth_steps, s.growth_update_every, 0
         while done < total:
@@ -192,7 +174,7 @@ class Oedometer(Protocol):
     def consolidate(self, driver, resume=None) -> None:
         c = self.cfg.consolidation
         engine, box = driver.engine, self.container
-        self._send(driver, "consolidate")
+        self.send(driver, "consolidate")
         driver.set_timestep(driver.timestep_for(float(engine.particles().radius.min())))
         target = c.stress
         prog = Progress("consolidate", driver.progress_enabled)
@@ -256,7 +238,7 @@ class Oedometer(Protocol):
                                   stress=f"{self.loading_state()['stress_vertical'] / 1e6:.3f} MPa",
                                   particles=engine.natoms, events=driver.counters["events"]))
         if resume is None:
-            self._send(driver, "compress")
+            self.send(driver, "compress")
             engine.set_wall_velocity("bottom", +v)
             engine.set_wall_velocity("top", -v)
             driver.begin_loading(loading)

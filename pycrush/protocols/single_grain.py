@@ -85,7 +85,6 @@ class SingleGrain(Protocol):
         self.diameters = rng.uniform(s.d_min, s.d_max, cfg.protocol.params.grains)
         self.grain = 0                 # the grain being loaded (or next)
         self.plate_start = (0.0, 0.0)  # plate heights when the grain's loading began
-        self.container: Cylinder | None = None
         self.driver = None
         self._hook = GrainBroke()
         self._strength = float("nan")   # the strength the breakage hook gave the grain
@@ -94,10 +93,9 @@ class SingleGrain(Protocol):
         return [self._hook]
 
     # ------------------------------------------------------------------ templates
-    def _walls(self, d: float, z_bottom: float = 0.0, z_top: float | None = None) -> dict:
-        # the side wall is far from the grain (never touched): two diameters out
-        return dict(cylinder_radius=2.0 * self.cfg.specimen.d_max, zbot0=z_bottom,
-                    ztop0=d if z_top is None else z_top)
+    def _walls(self, d: float) -> dict:
+        # plates at 0 and d; the side wall far from the grain (never touched): 2 d_max out
+        return Cylinder.template_values(dict(side=2.0 * self.cfg.specimen.d_max, bottom=0.0, top=d))
 
     def inputs(self, timestep: float | None = None, walls: dict | None = None,
                restart_file: str = "checkpoint.restart"):
@@ -116,10 +114,6 @@ class SingleGrain(Protocol):
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
         }
 
-    def _send(self, driver, purpose: str, **state) -> None:
-        names, values = self.inputs(**state)[purpose]
-        driver.engine.commands(self.render(names, values))
-
     # ------------------------------------------------------------------ life cycle
     def setup(self, driver) -> Cylinder:
         return self._scene(driver, self.diameters[0])
@@ -129,7 +123,7 @@ class SingleGrain(Protocol):
         self.driver = driver
         engine = driver.engine
         engine.clear()
-        self._send(driver, "system", walls=self._walls(d))
+        self.send(driver, "system", walls=self._walls(d))
         self.container = Cylinder(engine)
         engine.define_walls(self.container.walls)
         driver.set_container(self.container)
@@ -137,17 +131,7 @@ class SingleGrain(Protocol):
 
     def reload(self, driver, restart, state: dict) -> Cylinder:
         self.driver = driver
-        engine = driver.engine
-        engine.clear()
-        now = {w: v["x0"] + v["v"] * (state["time"] - v["t0"]) for w, v in state["walls"].items()}
-        self._send(driver, "reload", timestep=state["dt"], restart_file=str(restart),
-                   walls=dict(cylinder_radius=now["side"], zbot0=now["bottom"], ztop0=now["top"]))
-        engine.restart_clock(state["step"], state["time"])
-        self.container = Cylinder(engine)
-        engine.define_walls(self.container.walls)
-        engine.set_wall_state(state["walls"])
-        driver.set_container(self.container)
-        return self.container
+        return super().reload(driver, restart, state)
 
     def get_state(self) -> dict:
         return dict(super().get_state(), grain=self.grain, plate_start=list(self.plate_start))

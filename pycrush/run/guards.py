@@ -66,9 +66,10 @@ class GuardsHook(Hook):
     def check(self, ctx: StageContext, particles=None) -> None:
         stresses = ctx.container.stresses()
         self.finite(ctx, *stresses.values(), ctx.engine.kinetic_energy())
+        particles = particles if particles is not None else ctx.engine.particles()
         # an escaped grain is the clearer diagnosis of a blow-up: before the energy
-        self.contained(ctx, particles if particles is not None else ctx.engine.particles())
-        self.energy(ctx)
+        self.contained(ctx, particles)
+        self.energy(ctx, float(particles.mass.sum()))
 
     @staticmethod
     def finite(ctx: StageContext, *values: float) -> None:
@@ -76,19 +77,27 @@ class GuardsHook(Hook):
             raise RunFailed(f"step {ctx.step}: NaN or infinite stress/energy (numerical "
                             f"blow-up); {REMEDY}")
 
-    def energy(self, ctx: StageContext) -> None:
+    def energy(self, ctx: StageContext, mass: float) -> None:
+        """The kinetic energy against what was fed in. The wall work is sampled at the
+        guard's checks, so a grain struck by a wall between two samples would look like
+        energy from nowhere: what a wall moving at v can give by collisions, 1/2 M (2 v)^2
+        (an elastic bounce leaves at twice the wall's speed), is added as an allowance (for
+        0.01 m/s plates and a gram of grains, 2e-7 J; blow-ups are many orders larger)."""
         e = ctx.energy
         e.book_walls(ctx.loading_power(), ctx.time)
         ke = ctx.engine.kinetic_energy()
-        limit = self.limit * e.available
+        v_wall = max((abs(ctx.engine.wall_velocity(w)) for w in ctx.container.walls), default=0.0)
+        collisions = 0.5 * mass * (2.0 * v_wall) ** 2
+        limit = self.limit * (e.available + collisions)
         if not ke <= limit:      # NaN too
             load = ctx.loading_state()
             raise RunFailed(f"kinetic energy {ke:.3g} J exceeds {self.limit:g} x the energy "
                             f"available ({limit:.3g} J: wall work {e.wall_work:.3g} J, fragment "
                             f"growth work {e.growth_work:.3g} J, kinetic and elastic energy at the "
-                            f"start {e.start_kinetic + e.start_elastic:.3g} J): numerical blow-up at "
-                            f"displacement {load['displacement'] * 1e3:.4f} mm; {REMEDY}, or "
-                            f"lengthen [breakage].ramp_steps")
+                            f"start {e.start_kinetic + e.start_elastic:.3g} J, wall collisions "
+                            f"{collisions:.3g} J): numerical blow-up at displacement "
+                            f"{load['displacement'] * 1e3:.4f} mm; {REMEDY}, or lengthen "
+                            f"[breakage].ramp_steps")
 
     @staticmethod
     def contained(ctx: StageContext, particles) -> None:

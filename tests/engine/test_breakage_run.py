@@ -1,7 +1,7 @@
 """Breakage on LAMMPS in a scene whose outcome is certain: seven 3 mm grains in a hexagonal
 layer, confined by the side wall (radius 3 r) and crushed by the plates. All seven carry
 the same plate force when they reach their limit, so all break at the first check that
-sees it; their fragments are confined, so the loading goes on crushing fragments
+sees it (perturbed: within a few um of plate travel); their fragments are confined, so the loading goes on crushing fragments
 (generations 1 and 2; d_limit = 1.12 mm stops generation 3). Measured: 136 events, the
 kinetic energy after every ramp at most 0.04 of the energy fed in.
 
@@ -31,11 +31,11 @@ def hex_config(**breakage):
 def hex_run(request, tmp_path_factory):
     cfg = hex_config()
     run_dir = tmp_path_factory.mktemp("hex")
-    centres, radii = hex_layer(R)
-    driver = placed_driver(cfg, run_dir, jitter(centres, radii, request.param), radii, engine="lammps")
+    driver = placed_driver(cfg, run_dir, *jitter(*hex_layer(R), request.param), engine="lammps")
     driver.run()
     h5 = run_dir / "results.h5"
-    return dict(cfg=cfg, driver=driver, run_dir=run_dir, comp=read_table(h5, "compression"),
+    return dict(cfg=cfg, driver=driver, run_dir=run_dir, perturbed=bool(request.param),
+                comp=read_table(h5, "compression"),
                 events=read_table(h5, "events"), checks=read_table(h5, "checks"),
                 attrs=read_attrs(h5, "run"))
 
@@ -46,8 +46,13 @@ def _last(run):
 
 def test_all_seven_break_together_then_their_fragments(hex_run):
     ev = hex_run["events"]
-    first = ev["step"] == ev["step"].min()
-    assert sorted(ev["parent_id"][first].tolist()) == list(range(1, 8))
+    originals = ev["generation"] == 0
+    assert sorted(ev["parent_id"][originals].tolist()) == list(range(1, 8))
+    if hex_run["perturbed"]:
+        # radii up to 3 um smaller: the plates reach each grain's limit within a few um
+        assert np.ptp(ev["displacement"][originals]) < 20e-6
+    else:                # identical grains carry the same plate force: one check breaks all
+        assert np.all(ev["step"][originals] == ev["step"].min())
     assert set(ev["generation"].tolist()) == {0, 1, 2}          # fragments broke again
     assert ev["parent_diameter"][ev["generation"] == 2].min() >= 0.51 * 2.2e-3
 
@@ -85,9 +90,9 @@ def test_no_fragment_breaks_while_growing(hex_run):
     assert ages and min(ages) >= ramp
 
 
-def test_the_first_batch_breaks_at_its_limit(hex_run):
+def test_the_original_grains_break_at_their_limit(hex_run):
     ev = hex_run["events"]
-    first = ev["step"] == ev["step"].min()
+    first = ev["generation"] == 0
     # checked every 20 steps: the force is at its limit, at most a few per cent above
     assert np.all(ev["ratio"][first] >= 1.0) and np.all(ev["ratio"][first] < 1.05)
 

@@ -32,13 +32,13 @@ def _sigma(cfg, r):
 
 def test_single_grain_breaks_at_predicted_plate_force(tmp_path, jitter_seed):
     cfg = _config()
-    d = 3e-3
-    centres = jitter([[0, 0, d / 2]], [d / 2], jitter_seed)
-    placed_driver(cfg, tmp_path, centres, [d / 2], engine="lammps").run()
+    centres, radii = jitter([[0, 0, 1.5e-3]], [1.5e-3], jitter_seed)
+    placed_driver(cfg, tmp_path, centres, radii, engine="lammps").run()
     b = cfg.breakage
-    f_lim = limit_force(_sigma(cfg, d / 2), d / 2,
-                        effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio))
-    assert f_lim == pytest.approx(469.0, abs=0.5)              # docs/breakage.md
+    r = float(radii[0])
+    f_lim = limit_force(_sigma(cfg, r), r, effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio))
+    if not jitter_seed:
+        assert f_lim == pytest.approx(469.0, abs=0.5)          # docs/breakage.md, a 3 mm grain
     ev = _first_event(tmp_path)
     assert ev["parent_id"] == 1 and ev["contact"] in (-1, -2)
     assert ev["force_limit"] == pytest.approx(f_lim, rel=1e-9)
@@ -51,9 +51,11 @@ def test_of_two_grains_the_predicted_one_breaks_first(tmp_path, area_radius, exp
     # runs through both contacts of each grain; predict the weakest contact of each. With the
     # particle's own R the small grain is weaker (F_lim ~ d^(2 - 9/m)); with R* of the contact
     # both share the pair's R* and the large grain, with the lower strength, goes first.
+    # (a two-sphere column buckles under any sideways offset - no rolling resistance - so the
+    # perturbed reruns move its grains along the axis only)
     cfg = _config(area_radius)
-    rb, rs = 1.8e-3, 1.1e-3
-    centres = jitter([[0, 0, rb], [0, 0, 2 * rb + rs]], [rb, rs], jitter_seed)
+    centres, (rb, rs) = jitter([[0, 0, 1.8e-3], [0, 0, 2 * 1.8e-3 + 1.1e-3]], [1.8e-3, 1.1e-3],
+                               jitter_seed, axes="z")
     placed_driver(cfg, tmp_path, centres, [rb, rs], engine="lammps").run()
     b = cfg.breakage
     e_star = effective_modulus(b.grain_youngs_modulus, b.grain_poisson_ratio)

@@ -22,7 +22,7 @@ from pycrush.io.dumps import read_atom_dump
 from pycrush.io.store import read_table
 from pycrush.run import Hook, RunFailed
 from pycrush.state import WALL_BOTTOM, WALL_SIDE, WALL_TOP
-from scenes import config, hex_layer, jitter, placed_driver, square_layer
+from scenes import Sabotage, config, hex_layer, jitter, placed_driver, square_layer
 
 from .conftest import DATA
 from .test_breakage_run import R, hex_config
@@ -51,29 +51,23 @@ def _placed(**breakage):
 
 
 def test_grains_touching_a_plate_and_the_side_wall_break_inside(tmp_path, jitter_seed):
-    """Hard case 3: a row of six 3 mm grains spans the cylinder from wall to wall (10 um into
-    the side wall at each end); the plates crush all of them into 45 fragments each. The end
-    grains touch a plate and the side wall at once; their fragments next to the plates are
-    smaller (0.15 mm) than the plate overlap at breakage (~0.17 mm), so without being moved
-    inside they would start beyond the wall and escape."""
-    n, preload = 6, 10e-6
-    cfg = config(specimen={"cylinder_diameter_mm": 1e3 * (2 * n * R - 2 * preload)},
-                 compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.5,
-                              "snapshot_interval_mm": 0.25},
-                 breakage={"enabled": True, "configuration": 45, "check_interval": 5,
-                           "comminution_limit": 0.05})
-    x = -cfg.specimen.radius - preload + R + 2 * R * np.arange(n)
-    centres = jitter(np.column_stack([x, np.zeros(n), np.full(n, R)]), np.full(n, R), jitter_seed)
-    centres[[0, -1], 0] = x[[0, -1]]             # the end grains stay pressed into the wall
-    placed_driver(cfg, tmp_path, centres, np.full(n, R), engine="lammps").run()
-    # at 0.25 mm (plates 0.125 mm into each grain, below the crushing load) the end grains
-    # touch both plates and the side wall
+    """Hard case 3: the confined hexagonal layer crushed into 45 fragments per grain. The six
+    outer grains are 5 um into the side wall and touch both plates at once; their smallest
+    fragments (0.15 mm, less than the plate overlap at breakage) would start beyond a wall
+    and escape unless the parent's pattern is moved inside. (Perturbed: 0.05 % of a radius,
+    so the outer grains stay pressed into the wall: nothing in this layer pushes them out.)"""
+    cfg = hex_config(configuration=45)
+    cfg = cfg.__class__(**{**cfg.__dict__, "compression": cfg.compression.__class__(
+        plate_speed_m_s=0.01, displacement_mm=0.4, snapshot_interval_mm=0.1)})
+    centres, radii = jitter(*hex_layer(R), jitter_seed, fraction=5e-4)
+    placed_driver(cfg, tmp_path, centres, radii, engine="lammps").run()
+    # at 0.1 mm (below the crushing load) every outer grain touches both plates and the wall
     before = read_contacts(tmp_path / "snapshots" / "contacts.0001.txt")
-    for end in (1, n):
-        assert {WALL_BOTTOM, WALL_TOP, WALL_SIDE} <= set(before.id2[before.id1 == end].tolist())
+    for grain in range(2, 8):
+        assert {WALL_BOTTOM, WALL_TOP, WALL_SIDE} <= set(before.id2[before.id1 == grain].tolist())
     ev = read_table(tmp_path / "results.h5", "events")
     checks = read_table(tmp_path / "results.h5", "checks")
-    assert {1, n} <= set(ev["parent_id"].tolist())
+    assert set(range(2, 8)) <= set(ev["parent_id"].tolist())
     assert checks["fragments_moved_inside"].sum() > 0
     comp = read_table(tmp_path / "results.h5", "compression")
     assert np.all(np.abs(comp["mass_total"] / comp["mass_total"][0] - 1) < 1e-12)
@@ -122,8 +116,7 @@ def test_largest_and_smallest_expansion_are_stable_at_the_default_ramp(tmp_path,
     cfg = hex_config(configuration=configuration)
     cfg = cfg.__class__(**{**cfg.__dict__, "compression": cfg.compression.__class__(
         plate_speed_m_s=0.01, displacement_mm=0.4, snapshot_interval_mm=0.2)})
-    centres, radii = hex_layer(R)
-    d = placed_driver(cfg, tmp_path, jitter(centres, radii, jitter_seed), radii, engine="lammps")
+    d = placed_driver(cfg, tmp_path, *jitter(*hex_layer(R), jitter_seed), engine="lammps")
     d.run()
     assert cfg.breakage.ramp_steps == 4000
     ratios = _ke_ratios(tmp_path)
@@ -137,43 +130,22 @@ def test_a_too_short_ramp_is_warned_about(tmp_path, capfd, jitter_seed):
     the fragments fly apart and crush each other, and after their ramps the kinetic energy
     is many times the energy fed in (measured: 10 warned ramps, up to 1.6e5 x the bound;
     the default ramp ends at 0.28 of it). The warning is in log.lammps, on stderr and in
-    summary.json."""
+    summary.json (and a run that then blows up, as a perturbed layer did, stops after it)."""
     cfg = config(compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.6,
                               "snapshot_interval_mm": 0.2},
                  specimen={"particle_diameter_min_mm": 2.0},
                  breakage={"enabled": True, "configuration": 4, "check_interval": 20,
                            "ramp_steps": 20, "comminution_limit": 0.25})
-    centres, radii = square_layer(3, R)
-    d = placed_driver(cfg, tmp_path, jitter(centres, radii, jitter_seed), radii, engine="lammps")
-    d.run()
+    d = placed_driver(cfg, tmp_path, *jitter(*square_layer(3, R), jitter_seed), engine="lammps")
+    try:
+        d.run()
+    except (RunFailed, EngineError):
+        pass            # the blown-apart fragments may then leave the box: warned first
     assert d.warnings and all("the ramp may be too short" in w for w in d.warnings)
     assert np.max(_ke_ratios(tmp_path)) > 10
     assert "pycrush: warning: " in capfd.readouterr().err
     assert "pycrush warning: " in (tmp_path / "log.lammps").read_text()
     assert json.loads((tmp_path / "summary.json").read_text())["warnings"] == d.warnings
-
-
-class Sabotage(Hook):
-    """At the first chunk one grain is pushed beyond the side wall and sent outwards, or
-    given a NaN velocity."""
-    name = "sabotage"
-
-    def __init__(self, how):
-        self.how, self.done = how, False
-
-    def after_chunk(self, ctx, steps):
-        if self.done:
-            return
-        self.done = True
-        p = ctx.engine.particles()
-        k = int(np.argmax(np.hypot(p.position[:, 0], p.position[:, 1])))
-        x, ids = p.position[k].copy(), p.id[k:k + 1]
-        unit = np.array([x[0], x[1], 0.0]) / np.hypot(x[0], x[1])
-        if self.how == "escape":
-            x[:2] = unit[:2] * (ctx.container.radius + 0.2e-3)
-            ctx.engine.set_per_atom(ids, position=x[None], velocity=(0.5 * unit)[None])
-        else:
-            ctx.engine.set_per_atom(ids, velocity=np.full((1, 3), np.nan))
 
 
 @pytest.mark.parametrize("how, message", [("escape", "escaped the container"), ("nan", "NaN")])

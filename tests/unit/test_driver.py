@@ -12,7 +12,7 @@ from pycrush.io.store import read_table
 from pycrush.mechanics import effective_modulus
 from pycrush.run import Hook, RunFailed
 from pycrush.run.driver import Driver
-from scenes import PlacedOedometer, config, fake_factory, placed_driver, square_layer
+from scenes import Sabotage, PlacedOedometer, config, fake_factory, placed_driver, square_layer
 
 R = 1e-3          # grain radius [m]
 K = 1e6           # fake contact stiffness [N/m]
@@ -167,25 +167,6 @@ def test_a_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterrupted_on
         for k in a:
             if k != "wall_time":
                 np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
-
-
-class Sabotage(Hook):
-    """At the first chunk: push a grain out of the container, or give it a NaN velocity."""
-    name = "sabotage"
-
-    def __init__(self, how):
-        self.how, self.done = how, False
-
-    def after_chunk(self, ctx, steps):
-        if self.done:
-            return
-        self.done = True
-        if self.how == "escape":
-            ctx.engine.set_per_atom([1], position=[[0.0, 0.0, -0.2e-3]])
-        elif self.how == "kick":
-            ctx.engine.set_per_atom([1], velocity=[[1.0, 0.0, 0.0]])
-        else:
-            ctx.engine.set_per_atom([1], velocity=[[np.nan, 0.0, 0.0]])
 
 
 @pytest.mark.parametrize("how, message", [("escape", "particle 1 escaped the container"),
