@@ -131,7 +131,7 @@ def cmd_analyze(args) -> int:
     from .analysis.run import AnalysisError, analyze_run
     try:
         for d in args.run_dir:
-            analyze_run(d, progress=not args.quiet)
+            analyze_run(d, progress=not args.quiet, alpha_fit=args.alpha_fit)
     except (AnalysisError, OSError) as exc:
         print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -146,7 +146,7 @@ def cmd_report(args) -> int:
         for d in args.run_dir:
             d = Path(d)
             if not (d / "analysis.h5").is_file() or args.reanalyze:
-                analyze_run(d, progress=not args.quiet)
+                analyze_run(d, progress=not args.quiet, alpha_fit=args.alpha_fit)
             label = d.name if d.name not in runs else str(d)
             runs[label], dirs[label] = load_analysis(d), d
         kinds = {a["protocol"] for a in runs.values()}
@@ -173,18 +173,21 @@ def cmd_report(args) -> int:
 
 def cmd_study(args) -> int:
     from .config import ConfigError
-    from .study import run_study
+    from .study import ExecutorError, run_study
     try:
-        res = run_study(args.study, jobs=args.jobs, mpi=args.mpi, resume=args.resume,
-                        output=args.output, overwrite=args.overwrite, quiet=args.quiet)
-    except (ConfigError, FileExistsError) as exc:
+        res = run_study(args.study, executor=args.executor, jobs=args.jobs, mpi=args.mpi,
+                        resume=args.resume, output=args.output, overwrite=args.overwrite,
+                        quiet=args.quiet, scheduler=args.scheduler, partition=args.partition,
+                        time_min=args.time_min)
+    except (ConfigError, FileExistsError, ExecutorError) as exc:
         print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except RuntimeError as exc:
-        print(f"pycrush: study failed: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    print(f"pycrush: study finished in {res['wall_time']:.0f} s: {len(res['finished'])} runs done"
-          + (f", failed: {sorted(res['failed'])}" if res["failed"] else "") + f"; report {res['report']}")
+    except KeyboardInterrupt:
+        print("\npycrush: study interrupted; continue with --resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"pycrush: study finished in {res['wall_time']:.0f} s ({res['executor']}): "
+          f"{len(res['finished'])} runs done"
+          + (f", {len(res['failed'])} failed" if res["failed"] else "") + f"; report {res['report']}")
     return EXIT_FAILED if res["failed"] else EXIT_OK
 
 
@@ -220,14 +223,20 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--pattern", action="append", metavar="FILE",
                    help="also show a user pattern (JSON or CSV of x,y,z,r); repeatable")
     f.set_defaults(func=cmd_fragments)
-    st = sub.add_parser("study", help="one specimen compressed once per fragment configuration, compared",
-                        description="Prepare and consolidate one specimen, compress a copy of it per "
-                                    "configuration of [study].configurations, analyse each and write a "
-                                    "comparison report (see pycrush/study.py for the folder layout).")
+    st = sub.add_parser("study", help="variants x seeds of a configuration, compared as ensembles",
+                        description="Run every variant ([study].vary) and breakage seed ([study].seeds) "
+                                    "of a study file, each compressing its prepared specimen, analyse "
+                                    "them and write report/ with ensemble means +- standard errors "
+                                    "(pycrush/study/__init__.py for the folder layout).")
     st.add_argument("study", help="study file: a run configuration plus a [study] table")
-    st.add_argument("--jobs", type=int, default=1, help="variants run at once (separate processes)")
-    st.add_argument("--mpi", type=int, default=1, metavar="N", help="run each variant on N MPI ranks")
-    st.add_argument("--resume", action="store_true", help="continue unfinished variants from checkpoints")
+    st.add_argument("--executor", choices=("local", "dask", "slurm"),
+                    help="where runs execute (default local, or [cluster].executor)")
+    st.add_argument("--jobs", type=int, help="local: runs at once; dask without --scheduler: workers")
+    st.add_argument("--mpi", type=int, metavar="N", help="run each run on N MPI ranks")
+    st.add_argument("--scheduler", help="dask: address of a running scheduler (tcp://host:8786)")
+    st.add_argument("--partition", help="slurm: partition")
+    st.add_argument("--time-min", type=int, help="slurm: time limit per run [min]")
+    st.add_argument("--resume", action="store_true", help="skip finished runs, continue unfinished ones")
     st.add_argument("--output", "-o", help="study folder (default: [run].output or runs/<name>)")
     st.add_argument("--overwrite", action="store_true", help="start an existing study folder again")
     st.add_argument("--quiet", "-q", action="store_true")
@@ -237,6 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "RUN_DIR/analysis.h5: gradations, fractal dimension, B_r, particle "
                                    "stress, fabric, roses, PDFs, generation tables. Idempotent.")
     a.add_argument("run_dir", nargs="+")
+    a.add_argument("--alpha-fit", choices=("paper", "sizes", "even", "fragments"), default="paper",
+                   help="points of the fractal-dimension fit: every particle over all sizes "
+                        "(paper, default), each distinct size, sizes evenly in log d, or only "
+                        "fragment sizes below the initial d_min (pycrush/analysis/fractal.py)")
     a.add_argument("--quiet", "-q", action="store_true")
     a.set_defaults(func=cmd_analyze)
     rp = sub.add_parser("report", help="figures (PNG+PDF) and a markdown report of one or more runs",
@@ -245,6 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("run_dir", nargs="+")
     rp.add_argument("--out", required=True, help="output folder")
     rp.add_argument("--reanalyze", action="store_true", help="rebuild analysis.h5 even if present")
+    rp.add_argument("--alpha-fit", choices=("paper", "sizes", "even", "fragments"), default="paper",
+                    help="as for analyze (used when analysis.h5 is built)")
     rp.add_argument("--quiet", "-q", action="store_true")
     rp.set_defaults(func=cmd_report)
     return p

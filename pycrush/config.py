@@ -98,13 +98,21 @@ class MaterialSection:
 
 @dataclass(frozen=True)
 class ConsolidationSection:
-    stress_kpa: float = _spec(100.0, lo=0.0, lo_open=True, doc="target vertical stress on both plates")
+    mode: str = _spec("isotropic", choices=("isotropic", "k0"),
+                      doc="isotropic (the paper): both plates and the side wall's radius are "
+                          "servo-controlled to the target, the radius frozen when loading starts; "
+                          "k0: plates only, the side wall stays where preparation left it")
+    stress_kpa: float = _spec(100.0, lo=0.0, lo_open=True,
+                              doc="target stress on both plates (and, isotropic, on the side wall)")
     tolerance: float = _spec(0.02, lo=0.0, hi=0.5, lo_open=True, doc="relative stress tolerance")
     servo_speed_max_m_s: float = _spec(0.05, lo=0.0, lo_open=True, doc="largest plate speed of the servo")
     servo_gain: float = _spec(0.5, lo=0.0, hi=10.0, lo_open=True,
                               doc="plate speed = gain * v_max * (sigma - target)/target, clipped to v_max")
     chunk_steps: int = _spec(200, lo=1)
     settle_chunks: int = _spec(5, lo=1, doc="consecutive chunks within tolerance that count as settled")
+    kinetic_tolerance: float = _spec(1e-4, lo=0.0, lo_open=True,
+                                     doc="settled also needs the kinetic energy below this x "
+                                         "(target stress x specimen volume)")
     max_steps: int = _spec(400000, lo=1)
 
     @property
@@ -164,9 +172,32 @@ class BreakageSection:
                                       "of the parent radius (docs/breakage.md); overrides "
                                       "configuration; a relative path is from the "
                                       "configuration file's folder")
-    check_interval: int = _spec(100, lo=1, doc="steps between breakage checks")
-    ramp_steps: int = _spec(4000, lo=1, doc="steps over which fragment radii grow to s x inscribed")
-    ramp_update_every: int = _spec(10, lo=1, doc="steps between radius updates of growing fragments")
+    check_interval_s: float = _spec(8e-5, lo=0.0, lo_open=True,
+                                    doc="simulated time between breakage checks [s] (8e-5 s: 100 "
+                                        "steps of the small sample at the default time step)")
+    ramp_duration_s: float = _spec(3.2e-3, lo=0.0, lo_open=True,
+                                   doc="simulated time over which fragment radii grow to s x "
+                                       "inscribed [s] (4000 steps of the small sample)")
+    ramp_update_interval_s: float = _spec(8e-6, lo=0.0, lo_open=True,
+                                          doc="simulated time between radius updates of growing "
+                                              "fragments [s]")
+    expansion: str = _spec("concurrent", choices=("concurrent", "quasi_static"),
+                           doc="concurrent: fragments grow while the loading goes on; quasi_static: "
+                               "the walls are held while a batch grows, then relaxation cycles run "
+                               "until the unbalanced-force ratio of the fragments and their "
+                               "neighbours is below relax_tolerance (docs/breakage.md)")
+    sibling_contacts: str = _spec("count", choices=("count", "ignore"),
+                                  doc="count: a contact with a fragment of the same parent counts in "
+                                      "F_max like any other; ignore: it does not (the overlap the "
+                                      "expansion made between siblings is not a load)")
+    expansion_increments: int = _spec(10, lo=1, hi=1000,
+                                      doc="quasi_static: equal steps of radius in which a batch "
+                                          "grows, each followed by relaxation")
+    relax_tolerance: float = _spec(0.01, lo=0.0, hi=1.0, lo_open=True,
+                                   doc="quasi_static: mean unbalanced force / mean contact force "
+                                       "below which a relaxation ends")
+    relax_max_s: float = _spec(4e-4, lo=0.0, lo_open=True,
+                               doc="quasi_static: longest relaxation after one increment [s]")
     strength_mpa: float = _spec(3000.0, lo=0.0, lo_open=True, doc="sigma_lim0: strength at d0")
     reference_diameter_mm: float = _spec(3.0, lo=0.0, lo_open=True, doc="d0")
     weibull_modulus: float = _spec(10.0, lo=0.0, lo_open=True, doc="m (size effect exponent -3/m)")
@@ -314,11 +345,23 @@ def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:
     return value
 
 
+# keys that were replaced: the error names the new key (steps -> simulated seconds, so that
+# time step, mass scaling and plate speed no longer change what a ramp or a check means)
+RENAMED = {
+    ("breakage", "ramp_steps"): "ramp_duration_s (simulated seconds; 4000 steps of the small "
+                                "sample's default step are 3.2e-3 s)",
+    ("breakage", "check_interval"): "check_interval_s (simulated seconds; 100 steps = 8e-5 s)",
+    ("breakage", "ramp_update_every"): "ramp_update_interval_s (simulated seconds; 10 steps = 8e-6 s)",
+}
+
+
 def build_section(name: str, values: dict[str, Any], sections: dict = SECTIONS):
     """Validate one ``[name]`` table and return its frozen dataclass."""
     cls = sections[name]
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in values:
+        if (name, key) in RENAMED:
+            raise ConfigError(f"[{name}].{key}: no longer a key; use {RENAMED[(name, key)]}")
         if key not in fields:
             raise ConfigError(f"[{name}].{key}: unknown key; allowed keys: {', '.join(fields) or 'none'}")
     checked = {k: _check_value(name, fields[k], v) for k, v in values.items()}
@@ -377,13 +420,14 @@ SAFETY_ACCURATE = 0.35
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "": {},
     # 9.5x fewer steps (safety 0.2 -> 0.5: x2.5; masses x14.4: x3.8) with the ramp kept at the
-    # faithful ramp's strain (4000 / 9.5 = 420 steps), and the faster contact law. Measured on
+    # faithful ramp's strain (4000 / 9.5 = 420 steps, then 3.2e-3 s x 420 / 4000 in time units:
+    # the same simulated time per step count the measurement used), the faster law. Measured on
     # the small sample (10 seeds against 9, docs/speed-and-accuracy.md): 10.5x faster, alpha
     # and the number of events within 1 %, B_r +7 % (+-3 %), the early curve softer.
     "fast": {
         "numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
                      "density_scaling": 14.4},
-        "breakage": {"ramp_steps": 420},
+        "breakage": {"ramp_duration_s": 3.2e-3 * 420 / 4000},
     },
 }
 

@@ -7,7 +7,8 @@ Methods (``method=``):
   yield of a crushable sand, cf. Casagrande's for clays).
 - ``"max_curvature"``: p_y at the largest curvature kappa = |e''| / (1 + e'^2)^(3/2) of a
   smoothing spline through e(log10 sigma).
-Only points with sigma above the consolidation stress are used.
+The caller passes the loading points only: pycrush.analysis.run drops the start of loading
+(the consolidation point, at the consolidation stress), which lies off the compression line.
 """
 from __future__ import annotations
 

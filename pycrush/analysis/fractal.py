@@ -1,11 +1,22 @@
 r"""Fractal dimension of a gradation (Turcotte 1986) and Einav's fractal limit (Einav 2007).
 
 N(D > d) = k d^(-alpha): alpha is minus the slope of log N(D > d) against log d, fitted by
-least squares at every particle size inside the fit range [d_lo, d_hi].
+least squares on log-log axes. Which points enter the fit changes alpha (on the small sample
+the same final gradation gave 2.26 to 2.77), so it is a choice (``fit=``), stated with every
+alpha together with its range, number of points and r^2:
 
-Range: by default the fragment-dominated sizes, from the smallest particle present to the
-smallest diameter of the initial specimen (below it every particle is a fragment); the
-caller may pass any range. Fewer than 3 distinct sizes in range gives alpha = nan.
+- ``"paper"`` (default): the paper's - one power law through the whole number gradation,
+  over every size present, with the counting function N(D >= d) taken at every particle
+  (the empirical gradation, point for point: the fine sizes, being the most numerous, carry
+  the most weight);
+- ``"sizes"``: every distinct size present, one point each;
+- ``"even"``: sizes spaced evenly in log d (20 per decade) over the whole range, each part of
+  the range counting alike (this weights the steep end at the largest grains, where the
+  initial gradation stops, and gave r^2 = 0.83 on the small sample);
+- ``"fragments"``: distinct sizes below the smallest initial diameter only (where every
+  particle is a fragment).
+
+The caller may also fix the range [d_lo, d_hi]. Fewer than 3 points gives alpha = nan.
 
 Einav's fractal limit gradation by mass, between d_m and d_M:
 
@@ -17,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gradation import number_exceeding
 
 #: Fractal dimension of the ultimate gradation of crushed granular materials that Einav (2007)
 #: adopts for his limit gradation (measured ultimate gradations of crushed sands lie near 2.5).
@@ -34,15 +44,31 @@ class FractalFit:
     points: int
 
 
-def fractal_dimension(diameters, d_lo: float | None = None, d_hi: float | None = None) -> FractalFit:
+FITS = ("paper", "sizes", "even", "fragments")
+POINTS_PER_DECADE = 20
+
+
+def fractal_dimension(diameters, fit: str = "paper", d_initial_min: float | None = None,
+                      d_lo: float | None = None, d_hi: float | None = None) -> FractalFit:
+    """alpha of N(D >= d) = k d^(-alpha); ``d_initial_min`` bounds the ``"fragments"`` fit."""
+    if fit not in FITS:
+        raise ValueError(f"fit must be one of {FITS}")
     d = np.sort(np.asarray(diameters, float))
+    if fit == "fragments":
+        d_hi = d_initial_min if d_hi is None else d_hi
     d_lo = d[0] if d_lo is None else d_lo
     d_hi = d[-1] if d_hi is None else d_hi
-    sizes = np.unique(d[(d >= d_lo) & (d < d_hi)])
-    if len(sizes) < 3:
+    if fit == "even":
+        n_points = max(3, int(np.ceil(POINTS_PER_DECADE * np.log10(d_hi / d_lo)))) if d_hi > d_lo else 0
+        sizes = np.geomspace(d_lo, d_hi, n_points) if n_points else np.zeros(0)
+    elif fit == "paper":
+        sizes = d[(d >= d_lo) & (d <= d_hi)]
+    else:
+        sizes = np.unique(d[(d >= d_lo) & (d < d_hi if fit == "fragments" else d <= d_hi)])
+    if len(np.unique(sizes)) < 3:
         return FractalFit(np.nan, np.nan, np.nan, d_lo, d_hi, len(sizes))
-    # N(D >= d) at each particle size: the point sits on the step of the counting function
-    n = number_exceeding(d, sizes) + 1
+    # N(D >= d) at each point: the point sits on the step of the counting function
+    n = len(d) - np.searchsorted(d, sizes, side="left")
     x, y = np.log10(sizes), np.log10(n)
     slope, intercept = np.polyfit(x, y, 1)
     resid = y - (slope * x + intercept)

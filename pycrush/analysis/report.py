@@ -11,7 +11,9 @@ def headline(a: dict, summary: dict | None = None) -> dict:
     """The headline numbers of one analysed run (keys as in study.h5; names for readers in
     :data:`HEADLINE_NAMES`)."""
     s, at = a["series"], a["attrs"]
-    row = dict(alpha=s["alpha"][-1], relative_breakage=s["relative_breakage"][-1],
+    row = dict(alpha=s["alpha"][-1], alpha_r2=s["alpha_r2"][-1], alpha_points=int(s["alpha_points"][-1]),
+               alpha_range_mm=f"{1e3 * s['alpha_d_lo'][-1]:.3g}-{1e3 * s['alpha_d_hi'][-1]:.3g}",
+               relative_breakage=s["relative_breakage"][-1],
                p_y_MPa=at.get("p_y_bilinear", np.nan) / 1e6, events=int(at.get("events_total", 0)),
                particles=int(s["particles"][-1]), e_start=s["void_ratio"][0],
                e_final=s["void_ratio"][-1], stress_final_MPa=s["stress_vertical"][-1] / 1e6)
@@ -23,7 +25,8 @@ def headline(a: dict, summary: dict | None = None) -> dict:
 
 
 HEADLINE_NAMES = {
-    "alpha": "alpha (final)", "relative_breakage": "B_r (final)", "p_y_MPa": "p_y [MPa]",
+    "alpha": "alpha (final)", "alpha_r2": "alpha r2", "alpha_points": "alpha points",
+    "alpha_range_mm": "alpha fit range [mm]", "relative_breakage": "B_r (final)", "p_y_MPa": "p_y [MPa]",
     "events": "breakage events", "particles": "particles (final)",
     "e_start": "e (start of loading)", "e_final": "e (final)",
     "stress_final_MPa": "sigma_v final [MPa]", "wall_time_s": "wall time [s]",
@@ -54,7 +57,9 @@ def write_report(runs: dict, run_dirs: dict, out: Path, figures: list[Path]) -> 
     parts += ["## Headline numbers (final snapshot)", "",
               _table(["run"] + [HEADLINE_NAMES.get(c, c) for c in keys],
                      [[k] + [h.get(c, "") for c in keys] for k, h in heads.items()]), "",
-              "alpha: fractal dimension of N(D > d) = k d^-alpha; B_r: Hardin's relative "
+              f"alpha: fractal dimension of N(D > d) = k d^-alpha (fit: "
+              f"{next(iter(runs.values()))['attrs'].get('alpha_fit', 'paper')}, see "
+              f"pycrush/analysis/fractal.py); sizes are of the particles' masses; B_r: Hardin's relative "
               "breakage; p_y: bilinear yield stress of e-log sigma_v; e: void ratio; "
               "–: not defined (e.g. alpha before any fragment exists).", ""]
     for label, a in runs.items():

@@ -2,7 +2,8 @@
 
 Layout of analysis.h5 (SI units; every dataset has a 'unit' attribute):
 
-    /snapshots/NNNN/particles/{id, diameter, mass, generation, parent, position, velocity}
+    /snapshots/NNNN/particles/{id, diameter, diameter_current, mass, generation, parent,
+                               position, velocity}   (diameter: of the mass, see mass_diameter)
     /snapshots/NNNN/contacts/{id1, id2, normal_force, normal, point, branch}   (id2 < 0: wall;
                      branch = contact point - centre of id1)
     attrs of /snapshots/NNNN: the snapshot's row of results.h5:/compression
@@ -12,7 +13,8 @@ Layout of analysis.h5 (SI units; every dataset has a 'unit' attribute):
     /gradation/{sizes, number_exceeding, fraction_finer}   (snapshots x sizes)
     /generations/{generation, number, number_percent, mass_percent}   final snapshot
     /events_per_generation/{generation, events}
-    attrs of /: p_y (bilinear, max_curvature), d_min_initial, d_max_initial, events_total
+    attrs of /: p_y (bilinear, max_curvature), d_min_initial, d_max_initial, events_total,
+                alpha_fit (which fit /series/alpha is; /series/alpha_<fit> holds every fit)
 
 Re-running is idempotent: nothing is read from a previous analysis.h5.
 """
@@ -32,12 +34,13 @@ from .breakage_index import breakage_potential, relative_breakage
 from .compression import yield_stress
 from .distributions import coordination_numbers, coordination_pdf, force_pdf, rose
 from .fabric import fabric_of
-from .fractal import fractal_dimension
+from .fractal import FITS, fractal_dimension
 from .generations import event_table, generation_table
 from .gradation import fraction_finer, number_exceeding, size_grid
 from .particle_stress import mean_particle_stress
 
-UNITS = {"id": "", "diameter": "m", "mass": "kg", "generation": "", "parent": "",
+UNITS = {"id": "", "diameter": "m (of the mass: growing fragments at their final size)",
+         "diameter_current": "m (twice the current radius)", "mass": "kg", "generation": "", "parent": "",
          "position": "m", "velocity": "m/s", "id1": "", "id2": "", "normal_force": "N",
          "normal": "", "point": "m", "branch": "m", "force_pdf_x": "f_n/<f_n>", "force_pdf": "",
          "coordination": "", "coordination_pdf": "", "rose_theta": "rad", "rose_share": "",
@@ -66,8 +69,34 @@ def snapshot_files(run_dir: Path) -> list[tuple[Path, Path]]:
     return pairs
 
 
-def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
-    """Build ``run_dir/analysis.h5`` from the run's files; returns its path."""
+def _run_settings(run_dir: Path) -> dict:
+    """What the analysis needs of the run's config.toml (read as plain TOML with the defaults
+    of pycrush.config, so that folders written by older versions stay readable)."""
+    import tomllib
+
+    from ..config import ConsolidationSection, MaterialSection, NumericsSection
+    try:
+        data = tomllib.loads((run_dir / "config.toml").read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise AnalysisError(f"{run_dir}: no readable config.toml ({exc})") from None
+    get = lambda section, key, default: data.get(section, {}).get(key, default)  # noqa: E731
+    density = get("material", "density_kg_m3", MaterialSection.density_kg_m3) * \
+        get("numerics", "density_scaling", NumericsSection.density_scaling)
+    return dict(density=float(density),
+                consolidation_stress=1e3 * get("consolidation", "stress_kpa", ConsolidationSection.stress_kpa),
+                tolerance=get("consolidation", "tolerance", ConsolidationSection.tolerance))
+
+
+def mass_diameter(mass, density: float) -> np.ndarray:
+    """Diameter of a sphere of ``mass`` at ``density`` [m]: (6 m / (pi rho))^(1/3). A growing
+    fragment already carries its final mass, so this - not twice its current radius - is the
+    size the gradation, B_r and alpha use, as the void ratio uses the mass."""
+    return (6.0 * np.asarray(mass, float) / (np.pi * density)) ** (1.0 / 3.0)
+
+
+def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "paper") -> Path:
+    """Build ``run_dir/analysis.h5`` from the run's files; returns its path. ``alpha_fit``:
+    which points the fractal dimension is fitted to (pycrush.analysis.fractal.FITS)."""
     run_dir = Path(run_dir)
     results = run_dir / "results.h5"
     if not results.is_file():
@@ -99,19 +128,25 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
         raise AnalysisError(f"{run_dir}: no snapshots to analyse")
     with h5py.File(results, "r") as h5:
         events = {k: h5["events"][k][()] for k in h5["events"]} if "events" in h5 else None
+    run_cfg = _run_settings(run_dir)
+    density = run_cfg["density"]
     prog = Progress("analyze", progress)
     snaps, series = [], {k: [] for k in ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo",
                                          "alpha_d_hi", "alpha_points", "breakage_potential", "p_mean",
                                          "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
-                                         "fabric_deviator", "coordination_mean", "particles")}
+                                         "fabric_deviator", "coordination_mean", "particles",
+                                         *(f"alpha_{f}" for f in FITS))}
     first = read_atom_dump(files[0][0])
-    d0 = 2 * first.radius
+    d0 = mass_diameter(first.mass, density)
     d_min0, d_max0 = float(d0.min()), float(d0.max())
     for k, (atoms_path, contacts_path) in enumerate(files):
         p = read_atom_dump(atoms_path)
         c = read_contacts(contacts_path)
-        d = 2 * p.radius
-        fit = fractal_dimension(d, d_hi=d_min0)
+        d = mass_diameter(p.mass, density)
+        fits = {f: fractal_dimension(d, f, d_initial_min=d_min0) for f in FITS}
+        for f, other in fits.items():
+            series[f"alpha_{f}"].append(other.alpha)
+        fit = fits[alpha_fit]
         stress = mean_particle_stress(p, c)
         fab = fabric_of(c)
         z = coordination_numbers(p.id, c)
@@ -133,7 +168,8 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
         series["coordination_mean"].append(float(z.mean()))
         series["particles"].append(len(p))
         snaps.append(dict(
-            particles=dict(id=p.id, diameter=d, mass=p.mass, generation=p.generation,
+            particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.mass,
+                           generation=p.generation,
                            parent=p.parent, position=p.position, velocity=p.velocity),
             contacts=dict(id1=c.id1, id2=c.id2, normal_force=c.normal_force, normal=c.normal,
                           point=c.point, branch=c.point - p.position[np.searchsorted(p.id, c.id1)]),
@@ -154,8 +190,9 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
     last = snaps[-1]["particles"]
     gens = generation_table(last["generation"], last["mass"])
     ev = event_table(events["generation"] if events is not None else [])
-    consolidated = series["stress_vertical"] > 0
-    py = {m: yield_stress(series["stress_vertical"][consolidated], series["void_ratio"][consolidated], m)
+    # the start of loading (the consolidation point) is not part of the compression line
+    loading = series["stress_vertical"] > (1 + run_cfg["tolerance"]) * run_cfg["consolidation_stress"]
+    py = {m: yield_stress(series["stress_vertical"][loading], series["void_ratio"][loading], m)
           for m in ("bilinear", "max_curvature")}
     out = run_dir / "analysis.h5"
     with atomic_path(out) as tmp:
@@ -191,6 +228,7 @@ def analyze_run(run_dir: str | Path, progress: bool = True) -> Path:
             h5.attrs["d_min_initial"] = d_min0
             h5.attrs["d_max_initial"] = d_max0
             h5.attrs["events_total"] = ev["total"]
+            h5.attrs["alpha_fit"] = alpha_fit
             h5.attrs["run_dir"] = str(run_dir)
     prog.done(f"{n} snapshots -> {out}")
     return out

@@ -13,6 +13,8 @@ delete/create commands with the same explicit ids.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..config import Config
@@ -31,6 +33,8 @@ EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": 
                "fragments": "", "first_fragment_id": ""}
 CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "",
                "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J",
+               "hold_time": "s (quasi_static: walls held for the batch's growth and relaxation)",
+               "relax_time": "s", "unbalanced_ratio": "at the end of the relaxation",
                "fragments_moved_inside": "fragments of parents contracted into the container",
                "screened": "1: the pre-screen ended the check (ratio_max is then an upper bound)"}
 
@@ -57,9 +61,10 @@ class BreakageHook(Hook):
         self.density = cfg.simulation_density
         self.events: list[dict] = []
         self.checks: list[dict] = []
-        self.growing: list[dict] = []     # batches: ids, r0, r1, start step, check row
+        self.growing: list[dict] = []     # batches: ids, r0, r1, start time, check row
         self.ended: list[dict] = []       # batches whose ramp ended since the last check
-        self.steps_since_check = 0
+        self.next_check = 0.0             # simulated time of the next check [s]
+        self.next_update = 0.0            # simulated time of the next ramp update [s]
         self.next_id = 1
         self.mass_min = self.mass_total0 = self.radius_min0 = 0.0
         self._floor: float | None = None  # the criterion's force floor, until particles change
@@ -74,7 +79,8 @@ class BreakageHook(Hook):
     def begin(self, ctx: StageContext) -> None:
         """A loading stage starts: every particle gets its strength; nothing grows yet."""
         engine = ctx.engine
-        self.growing, self.ended, self.steps_since_check = [], [], 0
+        self.growing, self.ended = [], []
+        self.next_check = ctx.time + self.b.check_interval_s
         self._floor = None
         p = engine.particles()
         engine.set_per_atom(p.id, strength=self.strengths(2 * p.radius))
@@ -84,11 +90,10 @@ class BreakageHook(Hook):
         self.radius_min0 = self._mass_radius(self.mass_min)
 
     def steps_wanted(self, ctx: StageContext) -> int:
-        """Steps to run before the next call: short while fragments grow."""
-        to_check = max(1, self.b.check_interval - self.steps_since_check)
-        if self.growing:
-            return min(self.b.ramp_update_every, to_check)
-        return to_check
+        """Steps until the next check, or the next ramp update while fragments grow (both in
+        simulated time, so the time step does not change what a check interval means)."""
+        due = [self.next_check] + ([self.next_update] if self.growing else [])
+        return max(1, math.ceil((min(due) - ctx.time) / ctx.dt - 1e-9))
 
     def _mass_radius(self, mass: float) -> float:
         return float((3 * mass / (4 * np.pi * self.density)) ** (1 / 3))
@@ -105,21 +110,21 @@ class BreakageHook(Hook):
         return self._mass_radius(self.mass_min)
 
     def after_chunk(self, ctx: StageContext, steps: int) -> None:
-        self.steps_since_check += steps
-        if self.growing:
+        now = ctx.time + 1e-9 * ctx.dt        # (a time reached to round-off counts)
+        if self.growing and now >= self.next_update:
             self._update_ramps(ctx)
-        if self.steps_since_check >= self.b.check_interval:
-            self.steps_since_check = 0
+            self.next_update = ctx.time + self.b.ramp_update_interval_s
+        if now >= self.next_check:
+            self.next_check = ctx.time + self.b.check_interval_s
             ctx.counters["events"] += self._check(ctx)
 
     # ------------------------------------------------------------- ramps
     def _update_ramps(self, ctx: StageContext) -> None:
-        step = ctx.step
         still, ids, radii, finished = [], [], [], []
         for batch in self.growing:
-            age = step - batch["start"]
-            r = ramp_radius(batch["r0"], batch["r1"], age, self.b.ramp_steps)
-            done = age >= self.b.ramp_steps
+            age = ctx.time - batch["start"]
+            r = ramp_radius(batch["r0"], batch["r1"], age, self.b.ramp_duration_s)
+            done = age >= self.b.ramp_duration_s * (1 - 1e-9)
             ids.append(batch["ids"])
             radii.append(r)
             batch["r_set"] = r
@@ -168,7 +173,7 @@ class BreakageHook(Hook):
         if not self.ended:
             return
         ke = ctx.engine.kinetic_energy()
-        wall_work = ctx.loading_power() * self.b.ramp_steps * ctx.dt
+        wall_work = ctx.loading_power() * self.b.ramp_duration_s
         for batch in self.ended:
             # the specimen's kinetic energy is global: compare it with everything fed in during
             # this ramp, by the walls and by every batch growing meanwhile
@@ -180,7 +185,7 @@ class BreakageHook(Hook):
                 ctx.warn(f"step {ctx.step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
                          f"above {self.b.ramp_energy_factor:g} x the energy fed in during the ramp "
                          f"(wall work {wall_work:.3g} J + growth work {growth:.3g} J): the ramp "
-                         f"may be too short ([breakage].ramp_steps = {self.b.ramp_steps})")
+                         f"may be too short ([breakage].ramp_duration_s = {self.b.ramp_duration_s:g})")
         self.ended = []
 
     # ------------------------------------------------------------- check
@@ -191,12 +196,19 @@ class BreakageHook(Hook):
     def assess_global(self, ctx: StageContext):
         """The same criterion on the gathered contact table (what one rank would decide)."""
         p = ctx.engine.particles()
-        return self.criterion.assess(contact_ends(ctx.engine.contacts(), p,
-                                                  ctx.container.wall_curvature()))
+        ends = contact_ends(ctx.engine.contacts(), p, ctx.container.wall_curvature())
+        return self.criterion.assess(ends, self._ignored(ends))
+
+    def _ignored(self, ends):
+        """Contact ends the criterion must not count: with sibling_contacts = "ignore", those
+        between fragments of the same parent (the overlap the expansion made between them)."""
+        if self.b.sibling_contacts != "ignore":
+            return None
+        return (ends.parent > 0) & (ends.parent == ends.parent_other)
 
     def _candidates(self, ctx: StageContext):
         ends = self._ends(ctx)
-        a = self.criterion.assess(ends)
+        a = self.criterion.assess(ends, self._ignored(ends))
         br = a.breaking
         local = (a.id[br], a.ratio[br], a.force[br], a.force_limit[br], a.other[br])
         ratio_max = float(a.ratio[a.eligible].max()) if a.eligible.any() else 0.0
@@ -222,13 +234,17 @@ class BreakageHook(Hook):
         bound = ctx.engine.max_contact_force() / self._floor
         return bound if bound < 1.0 else None
 
+    @staticmethod
+    def _blank_check(ctx: StageContext) -> dict:
+        return dict(check_step=ctx.step, check_time=ctx.time, broken=0, ratio_max=0.0,
+                    ke_before=np.nan, ke_after_ramp=np.nan, ke_bound=np.nan, hold_time=0.0,
+                    relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0)
+
     def _check(self, ctx: StageContext) -> int:
         engine = ctx.engine
         screened = self._screened_out(ctx)
         if screened is not None:
-            self.checks.append(dict(check_step=ctx.step, check_time=ctx.time, broken=0,
-                                    ratio_max=screened, ke_before=np.nan, ke_after_ramp=np.nan,
-                                    ke_bound=np.nan, fragments_moved_inside=0, screened=1))
+            self.checks.append(dict(self._blank_check(ctx), ratio_max=screened, screened=1))
             return 0
         ids, ratio, force, flim, other, ratio_max = self._candidates(ctx)
         if self.b.verify_decisions:
@@ -237,9 +253,7 @@ class BreakageHook(Hook):
             if not np.array_equal(expected, ids):
                 raise DecisionMismatch(f"step {ctx.step}: distributed breakage decision "
                                        f"{ids.tolist()} differs from the global one {expected.tolist()}")
-        row = dict(check_step=ctx.step, check_time=ctx.time, broken=len(ids),
-                   ratio_max=ratio_max, ke_before=np.nan, ke_after_ramp=np.nan,
-                   ke_bound=np.nan, fragments_moved_inside=0, screened=0)
+        row = dict(self._blank_check(ctx), broken=len(ids), ratio_max=ratio_max)
         self.checks.append(row)
         self._evaluate_ended_ramps(ctx)
         if len(ids) == 0:
@@ -263,9 +277,11 @@ class BreakageHook(Hook):
         engine.set_per_atom(plan.ids, omega=plan.omega)
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
         self._floor = None
-        self.growing.append(dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
-                                 start=ctx.step, check=row, work=0.0,
-                                 growth_before=ctx.energy.growth_work))
+        batch = dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
+                     start=ctx.time, check=row, work=0.0, growth_before=ctx.energy.growth_work)
+        if not self.growing:
+            self.next_update = ctx.time + self.b.ramp_update_interval_s
+        self.growing.append(batch)
         m = self.fragments.count
         for k, pid in enumerate(parents.id):
             self.events.append(dict(
@@ -275,14 +291,70 @@ class BreakageHook(Hook):
                 force=float(force[k]), force_limit=float(flim[k]), ratio=float(ratio[k]),
                 contact=int(min(other[k], 0)), other_id=int(other[k]), fragments=m,
                 first_fragment_id=int(plan.ids[k * m])))
+        if self.b.expansion == "quasi_static":
+            self._expand_held(ctx)
         return len(ids)
+
+    # ------------------------------------------------------------- quasi-static expansion
+    def _expand_held(self, ctx: StageContext) -> None:
+        """The paper's "internal cycle": the walls are held while the new fragments grow to
+        their final radii in expansion_increments equal steps of radius, each followed by
+        relaxation cycles until the mean unbalanced force of the fragments and the particles
+        touching them is below relax_tolerance x their mean contact force (or relax_max_s has
+        passed); then the walls go on as before. The fragments cannot break meanwhile."""
+        engine, b = ctx.engine, self.b
+        held = {w: engine.wall_velocity(w) for w in ctx.container.walls}
+        for w in held:
+            engine.set_wall_velocity(w, 0.0)
+        # the new fragments set a smaller stable step: use it from now on
+        dt = min(ctx.dt, ctx.stable_timestep(self.radius_min(ctx)))
+        if dt < ctx.dt:
+            engine.set_timestep(dt)
+        chunk = max(1, math.ceil(b.ramp_update_interval_s / dt))
+        batches = list(self.growing)
+        ids = np.concatenate([batch["ids"] for batch in batches])
+        t0, ratios, relax = ctx.time, [], 0.0
+        for k in range(1, b.expansion_increments + 1):
+            radii = np.concatenate([ramp_radius(bt["r0"], bt["r1"], k, b.expansion_increments)
+                                    for bt in batches])
+            engine.set_per_atom(ids, radius=radii)
+            t_relax, ratio = ctx.time, np.inf
+            while ctx.time - t_relax < b.relax_max_s and ratio >= b.relax_tolerance:
+                engine.run(chunk)
+                ratio = self._unbalanced_ratio(ctx, ids)
+            ratios.append(ratio)
+            relax = max(relax, ctx.time - t_relax)
+        for batch in batches:
+            batch["r_set"] = batch["r1"]
+            batch["check"]["relax_time"] = relax
+            batch["check"]["unbalanced_ratio"] = max(ratios)
+            batch["check"]["hold_time"] = ctx.time - t0
+        engine.set_per_atom(ids, growing=np.zeros(len(ids), np.int64))
+        self.ended += batches
+        self.growing = []
+        self._floor = None
+        for w, v in held.items():
+            engine.set_wall_velocity(w, v)
+
+    def _unbalanced_ratio(self, ctx: StageContext, ids) -> float:
+        """Mean |net force| / mean normal contact force over the particles ``ids`` and every
+        particle touching them (PFC's mean unbalanced-force ratio, on that set)."""
+        c = ctx.engine.contacts()
+        touching = np.isin(c.id1, ids) | np.isin(c.id2, ids)
+        members = np.union1d(ids, np.concatenate([c.id1[touching], c.id2[touching]]))
+        members = members[members > 0]
+        f = ctx.engine.forces(members)
+        mean_contact = float(np.mean(c.normal_force[touching])) if touching.any() else 0.0
+        if mean_contact <= 0:
+            return 0.0
+        return float(np.mean(np.linalg.norm(f, axis=1)) / mean_contact)
 
     # ------------------------------------------------------------- checkpoints
     def get_state(self) -> dict:
         """Everything needed to continue exactly as an uninterrupted run (JSON-ready)."""
         return dict(rng=self.rng.bit_generator.state, next_id=self.next_id, mass_min=self.mass_min,
                     mass_total0=self.mass_total0, radius_min0=self.radius_min0,
-                    steps_since_check=self.steps_since_check, events=self.events,
+                    next_check=self.next_check, next_update=self.next_update, events=self.events,
                     checks=self.checks, growing=[self._batch_state(b) for b in self.growing],
                     ended=[self._batch_state(b) for b in self.ended])
 
@@ -302,7 +374,7 @@ class BreakageHook(Hook):
         self.rng.bit_generator.state = st["rng"]
         self.next_id, self.mass_min = st["next_id"], st["mass_min"]
         self.mass_total0, self.radius_min0 = st["mass_total0"], st["radius_min0"]
-        self.steps_since_check = st["steps_since_check"]
+        self.next_check, self.next_update = st["next_check"], st["next_update"]
         self.events = [dict(e) for e in st["events"]]
         self.checks = [dict(c) for c in st["checks"]]
         self.growing = [self._batch_from_state(b) for b in st["growing"]]

@@ -57,9 +57,9 @@ def plan_replacement(config: FragmentConfiguration, parent_id, position, radius,
         generation=np.asarray(generation, np.int64)[idx] + 1, parent_of=parent_id[idx])
 
 
-def ramp_radius(radius_start, radius_final, age_steps, ramp_steps: int):
-    """Linear radius ramp-up: r(t) = r0 + (r1 - r0) min(1, t / T)."""
-    f = np.clip(np.asarray(age_steps, float) / ramp_steps, 0.0, 1.0)
+def ramp_radius(radius_start, radius_final, age, duration):
+    """Linear radius ramp-up: r(t) = r0 + (r1 - r0) min(1, t / T) (age and T in one unit)."""
+    f = np.clip(np.asarray(age, float) / duration, 0.0, 1.0)
     return radius_start + (radius_final - radius_start) * f
 
 

@@ -79,6 +79,9 @@ class FakeEngine:
         self._step, self._time, self._dt = 0, 0.0, 1e-7
         self._step_offset = 0
         self.a = self._empty()
+        self._pair_contacts = (np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 3)))
+        self._wall_contacts: dict = {}
+        self._stale = True       # particles changed since the last force computation
 
     def _empty(self) -> _Atoms:
         return _Atoms(props={k: np.zeros(0, dt) for k, (_, dt) in self.properties.items()})
@@ -144,6 +147,7 @@ class FakeEngine:
             self._time += dt
             self._step += 1
             a.force = self._forces()
+            self._stale = False
             if len(a.id):
                 a.velocity += 0.5 * dt * a.force / a.mass[:, None]
                 if np.any(np.abs(a.position) > self.box):
@@ -177,6 +181,8 @@ class FakeEngine:
         return i, j, overlap[i, j], d[i, j] / dist[i, j][:, None]
 
     def _forces(self) -> np.ndarray:
+        """Forces at the current positions and velocities; also the wall contacts of this
+        step (what a reader sees until the next step, as with LAMMPS)."""
         a = self.a
         f = np.zeros_like(a.position)
         i, j, overlap, n = self._pairs()
@@ -185,6 +191,7 @@ class FakeEngine:
             fn = np.maximum(self.k * overlap - self.c * vn, 0.0)
             np.add.at(f, i, fn[:, None] * n)
             np.add.at(f, j, -fn[:, None] * n)
+        self._pair_contacts = (i, j, fn if len(i) else np.zeros(0), n)
         self._wall_contacts = {}
         for name in self._codes:
             gap, n, vw = self._wall_normals(name)
@@ -196,12 +203,21 @@ class FakeEngine:
             self._wall_contacts[name] = (np.flatnonzero(touch), fn, n[touch])
         return f
 
+    def _refresh(self) -> None:
+        """After particles were created, deleted or moved, recompute the forces first (what
+        pycrush's LAMMPS engine does with 'run 0' then)."""
+        if self._stale:
+            self.a.force = self._forces()
+            self._stale = False
+
     def contacts(self) -> ContactTable:
+        """The contacts of the last step (reading changes nothing)."""
+        self._refresh()
         a = self.a
-        self.a.force = self._forces()
-        i, j, overlap, n = self._pairs()
-        fn = self.k * overlap
+        i, j, fn, n = self._pair_contacts
         keep = fn > 0
+        d = np.linalg.norm(a.position[i] - a.position[j], axis=1) if len(i) else np.zeros(0)
+        overlap = a.radius[i] + a.radius[j] - d
         tables = [ContactTable(a.id[i][keep], a.id[j][keep], fn[keep], n[keep],
                                a.position[i][keep] - n[keep] * (a.radius[i][keep] - 0.5 * overlap[keep])[:, None])]
         for name, (rows, fw, nw) in self._wall_contacts.items():
@@ -214,6 +230,10 @@ class FakeEngine:
     def local_view(self):
         p = self.particles()
         return p, np.ones(len(p), bool), self.contacts()
+
+    def forces(self, ids) -> np.ndarray:
+        keep = np.isin(self.a.id, np.asarray(ids, np.int64))
+        return self.a.force[keep][np.argsort(self.a.id[keep])]
 
     def kinetic_energy(self) -> float:
         return float(0.5 * np.sum(self.a.mass * np.sum(self.a.velocity ** 2, axis=1)))
@@ -228,7 +248,7 @@ class FakeEngine:
         if missing:
             raise EngineError(f"no wall {missing[0]} in this fake engine")
         self._codes = dict(codes)
-        self.a.force = self._forces()
+        self._stale = True
 
     def wall_position(self, name: str) -> float:
         w = self._wall_geometry[name]
@@ -242,10 +262,12 @@ class FakeEngine:
         w.x0, w.t0, w.v = self.wall_position(name), self._time, float(velocity)
 
     def wall_force(self, name: str) -> np.ndarray:
+        self._refresh()
         rows, fn, n = self._wall_contacts.get(name, (np.zeros(0, int), np.zeros(0), np.zeros((0, 3))))
         return (fn[:, None] * n).sum(axis=0) if len(fn) else np.zeros(3)
 
     def wall_normal_force(self, name: str) -> float:
+        self._refresh()
         return float(self._wall_contacts.get(name, (None, np.zeros(0), None))[1].sum())
 
     def wall_state(self) -> dict:
@@ -288,6 +310,7 @@ class FakeEngine:
         for k, arr in a.props.items():
             a.props[k] = np.concatenate([arr, np.zeros(n, arr.dtype)])
         self.set_per_atom(ids, **values)
+        self._stale = True
 
     def set_per_atom(self, ids, **values) -> None:
         a = self.a
@@ -316,6 +339,7 @@ class FakeEngine:
         for name in ("id", "position", "velocity", "omega", "radius", "mass", "force"):
             setattr(a, name, getattr(a, name)[keep])
         a.props = {k: v[keep] for k, v in a.props.items()}
+        self._stale = True
 
     # ---- files and communication
     def write_atom_dump(self, path, step: int) -> None:
@@ -338,11 +362,13 @@ class FakeEngine:
         with open(path, "rb") as fh:
             state = pickle.load(fh)
         self.a = state["atoms"]
+        self._stale = True
         self._step, self._step_offset, self._time, self._dt = state["step"], 0, state["time"], state["dt"]
 
     def clear(self) -> None:
         self.a = self._empty()
         self._codes = {}
+        self._stale = True
 
     def allgather(self, obj) -> list:
         return [obj]

@@ -338,6 +338,14 @@ class LammpsEngine:
             f = max(f, float(np.max(self._global("pc_fmax_wall", vector=True))))
         return float(f)
 
+    def forces(self, ids: np.ndarray) -> np.ndarray:
+        """Net force on the particles ``ids`` (sorted by id) from the last step [N], (n, 3)."""
+        n = self._nlocal()
+        local_ids = self._atom("id", n, dtype=np.int64)
+        keep = np.isin(local_ids, np.asarray(ids, np.int64))
+        ids_kept, f = self._gather(local_ids[keep]), self._gather(self._atom("f", n, 3)[keep])
+        return f[np.argsort(ids_kept)]
+
     def wall_force(self, name: str) -> np.ndarray:
         return self._global(f"pc_wall_{name}", vector=True)[:3]
 

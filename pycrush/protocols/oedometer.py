@@ -5,8 +5,10 @@ consolidation, the plates' motion during compression and the measurements of eac
 snapshot. The loop, checkpoints, breakage, guards and output are the driver's and the
 hooks' (pycrush.run, pycrush.breakage).
 
-Consolidation ("K0"): both plates are servo-controlled to the target vertical stress while
-the side wall stays where the preparation left it; the radial stress that results is
+Consolidation: ``[consolidation].mode = "isotropic"`` (default, the paper's): both plates and
+the side wall's radius are servo-controlled to the target stress; the radius is frozen when
+loading starts (the side wall is rigid from then on). ``"k0"``: only the plates are servoed,
+the side wall stays where the preparation left it, and the radial stress that results is
 reported (its ratio to the vertical stress is K0).
 """
 from __future__ import annotations
@@ -29,7 +31,7 @@ LOCKED_IN_WARNING = 10.0
 
 SNAPSHOT_UNITS = {
     "index": "", "step": "", "time": "s", "displacement": "m", "strain": "",
-    "height": "m", "stress_top": "Pa", "stress_bottom": "Pa", "stress_vertical": "Pa",
+    "height": "m", "radius": "m (the side wall's)", "stress_top": "Pa", "stress_bottom": "Pa", "stress_vertical": "Pa",
     "stress_side": "Pa", "void_ratio": "", "particles": "", "kinetic_energy": "J",
     "timestep": "s", "wall_time": "s", "mass_total": "kg", "events": "",
 }
@@ -103,7 +105,7 @@ class Oedometer(Protocol):
         h = c.height
         d = self.displacement()
         return dict(index=snap.index, step=ctx.step, time=ctx.time, displacement=d,
-                    strain=d / (self.z_top0 - self.z_bottom0), height=h,
+                    strain=d / (self.z_top0 - self.z_bottom0), height=h, radius=c.radius,
                     stress_top=st["top"], stress_bottom=st["bottom"], stress_vertical=st["vertical"],
                     stress_side=st["side"],
                     void_ratio=void_ratio(c.volume, self.solid_volume(snap.particles)),
@@ -172,53 +174,69 @@ class Oedometer(Protocol):
 
     # ------------------------------------------------------------------ stage 2
     def consolidate(self, driver, resume=None) -> None:
+        """Servo-controlled walls bring the specimen to the consolidation stress: both plates
+        and, isotropic (the paper), the side wall's radius; settled when every servoed wall
+        is within the tolerance and the kinetic energy below kinetic_tolerance x sigma V, for
+        settle_chunks chunks in a row. All walls then stop: the radius is frozen for loading."""
         c = self.cfg.consolidation
         engine, box = driver.engine, self.container
         self.send(driver, "consolidate")
         driver.set_timestep(driver.timestep_for(float(engine.particles().radius.min())))
         target = c.stress
+        isotropic = c.mode == "isotropic"
         prog = Progress("consolidate", driver.progress_enabled)
         steps = settled = 0
         t_begin = engine.time
         sb, st = box.plate_stresses()
+        ss = box.side_stress()
         worst0 = None
         speed = lambda s: servo_speed(s, target, c.servo_gain, c.servo_speed_max_m_s)  # noqa: E731
         while steps < c.max_steps:
             engine.set_wall_velocity("bottom", -speed(sb))   # moves down to unload
             engine.set_wall_velocity("top", +speed(st))      # moves up to unload
+            if isotropic:
+                engine.set_wall_velocity("side", +speed(ss))  # the radius grows to unload
             engine.run(c.chunk_steps)
             steps += c.chunk_steps
             sb, st = box.plate_stresses()
-            if not finite(sb, st):
+            ss = box.side_stress()
+            ke = engine.kinetic_energy()
+            if not finite(sb, st, ss, ke):
                 raise RunFailed("consolidate: NaN or infinite stress (numerical blow-up); reduce "
                                 "[numerics].timestep_safety")
-            worst = max(abs(sb - target), abs(st - target)) / target
+            servoed = (sb, st, ss) if isotropic else (sb, st)
+            worst = max(abs(s - target) for s in servoed) / target
+            calm = ke <= c.kinetic_tolerance * target * box.volume
             worst0 = worst0 or max(worst, c.tolerance * 1.0001)
-            settled = settled + 1 if worst <= c.tolerance else 0
+            settled = settled + 1 if (worst <= c.tolerance and calm) else 0
             prog.update(consolidation_fraction(worst, worst0, c.tolerance, settled, c.settle_chunks),
-                        stress=f"{st / 1e3:.1f}/{sb / 1e3:.1f} kPa (target {target / 1e3:g})",
-                        height=f"{box.height * 1e3:.3f} mm")
+                        stress=f"{st / 1e3:.1f}/{sb / 1e3:.1f}/{ss / 1e3:.1f} kPa top/bottom/side "
+                               f"(target {target / 1e3:g})",
+                        height=f"{box.height * 1e3:.3f} mm", radius=f"{box.radius * 1e3:.3f} mm")
             if settled >= c.settle_chunks:
                 break
-        engine.set_wall_velocity("bottom", 0.0)
-        engine.set_wall_velocity("top", 0.0)
+        for wall in box.walls:
+            engine.set_wall_velocity(wall, 0.0)
         if settled < c.settle_chunks:
+            walls = "plates and side wall" if isotropic else "plates"
             raise RunFailed(f"consolidation did not settle within [consolidation].max_steps = "
-                            f"{c.max_steps} steps (plate stresses {sb / 1e3:.1f} and {st / 1e3:.1f} "
-                            f"kPa, target {target / 1e3:g} kPa +- {100 * c.tolerance:g} %); raise "
-                            f"max_steps or servo_speed_max_m_s")
+                            f"{c.max_steps} steps ({walls} at {sb / 1e3:.1f}, {st / 1e3:.1f}"
+                            f"{f', {ss / 1e3:.1f}' if isotropic else ''} kPa, target "
+                            f"{target / 1e3:g} kPa +- {100 * c.tolerance:g} %, kinetic energy "
+                            f"{ke:.3g} J); raise max_steps or servo_speed_max_m_s")
         h = box.height
-        side = box.side_stress()
         e = void_ratio(box.volume, self.solid_volume(engine.particles()))
         self.z_bottom0, self.z_top0 = box.z_bottom, box.z_top
-        k0 = side / (0.5 * (sb + st))
+        k0 = ss / (0.5 * (sb + st))
         self.stage_reports["consolidate"] = dict(
-            stress_target=target, stress_bottom=sb, stress_top=st, stress_side=side, k0=k0,
-            void_ratio=e, height=h, radius=box.radius, steps=steps,
+            mode=c.mode, stress_target=target, stress_bottom=sb, stress_top=st, stress_side=ss,
+            k0=k0, void_ratio=e, height=h, radius=box.radius, steps=steps,
             settle_time=engine.time - t_begin, kinetic_energy=engine.kinetic_energy())
-        prog.done(f"plates {st / 1e3:.1f}/{sb / 1e3:.1f} kPa after {steps} steps "
-                  f"({(engine.time - t_begin) * 1e3:.2f} ms simulated); e = {e:.4f} (target after "
-                  f"expansion {self.cfg.specimen.void_ratio:g}), h = {h * 1e3:.3f} mm, K0 = {k0:.2f}")
+        prog.done(f"{c.mode}: plates {st / 1e3:.1f}/{sb / 1e3:.1f} kPa, side {ss / 1e3:.1f} kPa "
+                  f"(K0 = {k0:.2f}) after {steps} steps ({(engine.time - t_begin) * 1e3:.2f} ms "
+                  f"simulated); e = {e:.4f} (target after expansion "
+                  f"{self.cfg.specimen.void_ratio:g}), h = {h * 1e3:.3f} mm, "
+                  f"D = {2e3 * box.radius:.3f} mm")
 
     # ------------------------------------------------------------------ stage 3
     def compress(self, driver, resume=None) -> None:

@@ -130,7 +130,7 @@ class Driver:
             self.ctx = StageContext(engine=self.engine, container=self.container, cfg=self.cfg,
                                     run_dir=self.run_dir, energy=self.energy, warn=self.warn,
                                     loading_state=self.protocol.loading_state,
-                                    counters=self.counters)
+                                    counters=self.counters, stable_timestep=self.timestep_for)
         return self.ctx
 
     # ------------------------------------------------------------------ run

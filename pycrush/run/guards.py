@@ -97,7 +97,7 @@ class GuardsHook(Hook):
                             f"start {e.start_kinetic + e.start_elastic:.3g} J, wall collisions "
                             f"{collisions:.3g} J): numerical blow-up at displacement "
                             f"{load['displacement'] * 1e3:.4f} mm; {REMEDY}, or lengthen "
-                            f"[breakage].ramp_steps")
+                            f"[breakage].ramp_duration_s")
 
     @staticmethod
     def contained(ctx: StageContext, particles) -> None:

@@ -74,6 +74,8 @@ class StageContext:
     loading_state : ``() -> dict``: the protocol's loading coordinates now
                     (``displacement`` [m], ``stress_vertical`` [Pa]) for event rows.
     counters : totals hooks add to (``events``), shown in progress and snapshot rows.
+    stable_timestep : ``(radius) -> dt``: the run's stable time step for a sphere of that
+                      radius (a hook that runs the engine itself, between chunks, needs it).
     """
     engine: "Engine"
     container: "Container"
@@ -83,6 +85,7 @@ class StageContext:
     warn: Callable[[str], None]
     loading_state: Callable[[], dict]
     counters: dict = field(default_factory=lambda: {"events": 0})
+    stable_timestep: Callable[[float], float] | None = None
 
     @property
     def step(self) -> int:

@@ -23,7 +23,7 @@ def hex_config(**breakage):
                             "particle_diameter_min_mm": 2.2, "particle_diameter_max_mm": 2.2},
                   compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.6,
                                "snapshot_interval_mm": 0.2},
-                  breakage={"enabled": True, "configuration": 4, "check_interval": 20,
+                  breakage={"enabled": True, "configuration": 4, "check_interval_s": 1.9e-5,
                             "comminution_limit": 0.51, **breakage})
 
 
@@ -83,11 +83,11 @@ def test_generations_and_parents_match_the_event_log(hex_run):
 
 def test_no_fragment_breaks_while_growing(hex_run):
     ev = hex_run["events"]
-    ramp = hex_run["cfg"].breakage.ramp_steps
-    birth = {int(f): int(s) for s, f0, m in zip(ev["step"], ev["first_fragment_id"], ev["fragments"])
+    ramp = hex_run["cfg"].breakage.ramp_duration_s
+    birth = {int(f): t for t, f0, m in zip(ev["time"], ev["first_fragment_id"], ev["fragments"])
              for f in range(f0, f0 + m)}
-    ages = [s - birth[int(p)] for p, s in zip(ev["parent_id"], ev["step"]) if int(p) in birth]
-    assert ages and min(ages) >= ramp
+    ages = [t - birth[int(p)] for p, t in zip(ev["parent_id"], ev["time"]) if int(p) in birth]
+    assert ages and min(ages) >= ramp * (1 - 1e-9)
 
 
 def test_the_original_grains_break_at_their_limit(hex_run):

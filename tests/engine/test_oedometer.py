@@ -19,14 +19,36 @@ def test_preparation_reaches_the_target_void_ratio_exactly(tiny_run):
     assert prep["particles"] > 50
 
 
-def test_consolidation_ends_within_its_tolerance(tiny_run):
+def test_isotropic_consolidation_ends_within_its_tolerance_and_freezes_the_radius(tiny_run):
     cfg = tiny_run["cfg"].consolidation
     cons = tiny_run["summary"]["stages"]["consolidate"]
-    for key in ("stress_top", "stress_bottom"):      # the servo stops only when this holds
+    assert cons["mode"] == "isotropic"
+    # the servo stops only when all three walls hold the target within the tolerance
+    for key in ("stress_top", "stress_bottom", "stress_side"):
         assert abs(cons[key] / cfg.stress - 1) <= cfg.tolerance
+    assert cons["k0"] == pytest.approx(1.0, abs=2.5 * cfg.tolerance)
+    assert cons["kinetic_energy"] <= cfg.kinetic_tolerance * cfg.stress * np.pi * cons["radius"] ** 2 * cons["height"]
+    # the side wall moved while consolidating, and not at all while loading
+    comp = read_table(tiny_run["run_dir"] / "results.h5", "compression")
+    assert cons["radius"] != pytest.approx(tiny_run["cfg"].specimen.radius, rel=1e-6)
+    np.testing.assert_array_equal(comp["radius"], cons["radius"])
     # the plates moved apart from the locked-in expansion stress: looser than after growth
     assert cons["void_ratio"] > tiny_run["summary"]["stages"]["prepare"]["void_ratio_after_expansion"]
     assert cons["k0"] == pytest.approx(cons["stress_side"] / (0.5 * (cons["stress_top"] + cons["stress_bottom"])))
+
+
+def test_k0_consolidation_leaves_the_side_wall_where_it_was(tiny_config_path, tmp_path):
+    import tomllib
+    from pycrush.config import config_from_dict
+    from pycrush.run import make_driver
+    data = tomllib.loads(tiny_config_path.read_text())
+    data["consolidation"]["mode"] = "k0"
+    d = make_driver(config_from_dict(data), tmp_path, progress=False)
+    d.run(stop_after="consolidate")
+    cons = d.protocol.stage_reports["consolidate"]
+    assert cons["mode"] == "k0" and cons["radius"] == d.cfg.specimen.radius
+    for key in ("stress_top", "stress_bottom"):
+        assert abs(cons[key] / d.cfg.consolidation.stress - 1) <= d.cfg.consolidation.tolerance
 
 
 def test_compression_lands_on_its_snapshots_and_e_follows_the_geometry(tiny_run):
@@ -37,7 +59,7 @@ def test_compression_lands_on_its_snapshots_and_e_follows_the_geometry(tiny_run)
     np.testing.assert_allclose(comp["displacement"], 0.3e-3 * np.arange(n), rtol=0, atol=1e-15)
     assert np.all(np.diff(comp["void_ratio"]) < 0)           # the same solid, less volume
     h0 = comp["height"][0]
-    area = np.pi * cfg.specimen.radius ** 2
+    area = np.pi * comp["radius"][0] ** 2            # the consolidated (frozen) radius
     for i in range(n):
         p = read_atom_dump(run_dir / "snapshots" / f"atoms.{i:04d}.lammpstrj")
         e_geom = area * (h0 - comp["displacement"][i]) / sphere_volume(p.radius).sum() - 1
@@ -61,12 +83,12 @@ def test_run_folder_has_everything_to_reproduce(tiny_run):
     assert np.allclose(np.linalg.norm(contacts.normal, axis=1), 1.0)
     # the top plate force from the contact file equals the plate stress of the table
     comp = read_table(run_dir / "results.h5", "compression")
-    area = np.pi * tiny_run["cfg"].specimen.radius ** 2
+    area = np.pi * comp["radius"][4] ** 2
     f_top = contacts.normal_force[contacts.id2 == -2].sum()
     assert f_top / area == pytest.approx(comp["stress_top"][4], rel=1e-6)
     # the side stress of the table is the side wall's contact forces over its area
     f_side = contacts.normal_force[contacts.id2 == -3].sum()
-    side_area = 2 * np.pi * tiny_run["cfg"].specimen.radius * comp["height"][4]
+    side_area = 2 * np.pi * comp["radius"][4] * comp["height"][4]
     assert f_side / side_area == pytest.approx(comp["stress_side"][4], rel=1e-6)
 
 

@@ -17,7 +17,7 @@ def _config(area_radius="particle"):
     return config(specimen={"cylinder_diameter_mm": 40.0},
                   compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.6,
                                "snapshot_interval_mm": 0.6},
-                  breakage={"enabled": True, "configuration": 4, "check_interval": 5,
+                  breakage={"enabled": True, "configuration": 4, "check_interval_s": 4.8e-6,
                             "area_radius": area_radius})
 
 
@@ -77,7 +77,7 @@ def test_single_grain_protocol_table_follows_the_derived_weibull_law(tmp_path):
         "protocol": {"name": "single_grain", "grains": 30},
         "specimen": {"particle_diameter_min_mm": 0.5, "particle_diameter_max_mm": 1.0},
         "compression": {"plate_speed_m_s": 0.05},
-        "breakage": {"enabled": True, "strength_distribution": "weibull", "check_interval": 5,
+        "breakage": {"enabled": True, "strength_distribution": "weibull", "check_interval_s": 8e-7,
                      "comminution_limit": 0.0}})
     summary = make_driver(cfg, tmp_path, progress=False).run()
     assert summary["complete"]

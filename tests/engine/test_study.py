@@ -1,5 +1,6 @@
-"""pycrush study on a reduced case: shared specimen, variants, failure isolation, resume."""
-import dataclasses
+"""pycrush study: a tiny sweep (2 configurations x 2 seeds) through the local executor, a
+Dask LocalCluster and submitit's local executor; ensembles in the report; resume; failures
+isolated; bad study files refused in one line. Assertions hold for any trajectory."""
 import json
 import shutil
 from pathlib import Path
@@ -22,69 +23,128 @@ def tiny_study(tmp_path_factory):
     return out, res
 
 
-def test_variants_compress_the_same_specimen(tiny_study):
+def _run(out, variant, seed):
+    return out / "runs" / variant / f"seed-{seed}"
+
+
+def test_every_run_compresses_the_shared_specimen(tiny_study):
     out, res = tiny_study
-    assert res["finished"] == [4, 45] and not res["failed"]
-    a = read_table(out / "config_4" / "results.h5", "compression")
-    b = read_table(out / "config_45" / "results.h5", "compression")
-    assert a["stress_vertical"][0] == b["stress_vertical"][0]       # identical start
-    assert a["void_ratio"][0] == b["void_ratio"][0]
-    ev4 = read_table(out / "config_4" / "results.h5", "events")
-    ev45 = read_table(out / "config_45" / "results.h5", "events")
-    assert set(ev4["fragments"]) == {4} and set(ev45["fragments"]) == {45}
-    for n in (4, 45):
-        meta = json.loads((out / f"config_{n}" / "specimen.json").read_text())
-        assert Path(meta["source"]) == (out / "specimen").resolve()
+    assert sorted(res["finished"]) == ["configuration-4/seed-1", "configuration-4/seed-2",
+                                       "configuration-45/seed-1", "configuration-45/seed-2"]
+    assert not res["failed"] and res["executor"] == "local"
+    (specimen,) = [p for p in (out / "specimens").iterdir() if p.is_dir()]
+    starts = set()
+    for v in ("configuration-4", "configuration-45"):
+        for seed in (1, 2):
+            d = _run(out, v, seed)
+            comp = read_table(d / "results.h5", "compression")
+            starts.add((comp["stress_vertical"][0], comp["void_ratio"][0]))
+            assert Path(json.loads((d / "specimen.json").read_text())["source"]) == specimen.resolve()
+            ev = read_table(d / "results.h5", "events")
+            assert set(ev["fragments"]) == {int(v.split("-")[1])}
+    assert len(starts) == 1                                 # the same start for every run
+    # seeds differ in the fragments' orientations only: the same specimen, other events
+    e1 = read_table(_run(out, "configuration-4", 1) / "results.h5", "events")
+    e2 = read_table(_run(out, "configuration-4", 2) / "results.h5", "events")
+    assert e1["step"][0] == e2["step"][0] and not np.array_equal(e1["step"], e2["step"])
 
 
-def test_comparison_report_has_both_configurations(tiny_study):
+def test_report_gives_means_with_standard_errors_and_resolved_differences(tiny_study):
     out, _ = tiny_study
     md = (out / "report" / "report.md").read_text()
-    assert "| config_4 |" in md and "| config_45 |" in md and "atom-steps per s" in md and "nan" not in md
+    assert "## Headline numbers per variant" in md and "| configuration-4 | 2 |" in md
+    assert " ± " in md and "## Differences between neighbouring variants" in md
+    assert "configuration-45 − configuration-4" in md and "nan" not in md
     with h5py.File(out / "report" / "study.h5") as h5:
-        assert list(h5["configuration"][()]) == [4, 45]
-        assert np.all(h5["events"][()] > 0) and np.all(h5["wall_time_s"][()] > 0)
-    assert (out / "report" / "gradation_number.png").is_file()
+        assert sorted(h5["runs/breakage.configuration"][()].tolist()) == [4, 4, 45, 45]
+        assert sorted(h5["runs/seed"][()].tolist()) == [1, 1, 2, 2]
+        assert np.all(h5["runs/events"][()] > 0)
+        assert len(h5["series/configuration-4/seed-1/void_ratio"][()]) == 3
+    for name in ("compression_curve", "relative_breakage", "particle_stress"):
+        assert (out / "report" / f"{name}.png").stat().st_size > 5000
+        assert (out / "report" / f"{name}.pdf").is_file()
+    assert (out / "report" / "seed-1" / "gradation_number.png").is_file()
 
 
-def test_resume_skips_finished_and_reruns_missing(tiny_study, monkeypatch):
+def test_resume_skips_finished_runs_and_continues_the_others(tiny_study, monkeypatch):
     out, _ = tiny_study
-    shutil.rmtree(out / "config_45")
-    calls = []
-    real = study_mod.subprocess.run
-    monkeypatch.setattr(study_mod.subprocess, "run", lambda cmd, **kw: calls.append(cmd) or real(cmd, **kw))
-    res = study_mod.run_study(STUDY, jobs=1, output=out, resume=True, quiet=True)
-    assert res["finished"] == [4, 45]
-    assert len(calls) == 1 and "config_45" in " ".join(calls[0])   # no specimen, no config_4
-    assert (out / "config_45" / "summary.json").is_file()
+    shutil.rmtree(_run(out, "configuration-45", 2))                      # never ran
+    summary = _run(out, "configuration-4", 2) / "summary.json"           # killed mid-way
+    s = json.loads(summary.read_text())
+    s["complete"] = False
+    summary.write_text(json.dumps(s))
+    commands = []
+    real = study_mod.executors.LocalExecutor.submit
+    monkeypatch.setattr(study_mod.executors.LocalExecutor, "submit",
+                        lambda self, cmd, log: commands.append(cmd) or real(self, cmd, log))
+    res = study_mod.run_study(STUDY, jobs=2, output=out, resume=True, quiet=True)
+    assert len(res["finished"]) == 4 and not res["failed"]
+    joined = sorted(" ".join(c) for c in commands)
+    assert len(joined) == 2                                              # no specimen, 2 runs
+    assert "--resume" in joined[0] or "--resume" in joined[1]
+    assert any("configuration-45/seed-2" in c and "--from-specimen" in c for c in joined)
 
 
-def test_a_failing_variant_does_not_stop_the_others(tmp_path, monkeypatch, root):
-    real_variant = study_mod.variant
-    templates = tmp_path / "templates"
-    shutil.copytree(root / "templates", templates)
-    with open(templates / "compress.lmp", "a") as fh:   # LAMMPS refuses this at compression
+def test_the_same_sweep_runs_through_dask(tmp_path):
+    pytest.importorskip("distributed")
+    res = study_mod.run_study(STUDY, executor="dask", jobs=2, output=tmp_path / "d", quiet=True)
+    assert res["executor"] == "dask" and len(res["finished"]) == 4 and not res["failed"]
+    assert (tmp_path / "d" / "report" / "report.md").is_file()
+
+
+def test_slurm_path_through_submitit_local_executor(tmp_path):
+    pytest.importorskip("submitit")
+    one = tmp_path / "one.toml"
+    one.write_text(STUDY.read_text().replace('vary = { "breakage.configuration" = [4, 45] }\nseeds = 2',
+                                             'vary = { "breakage.configuration" = [4] }\nseeds = 1'))
+    res = study_mod.run_study(one, executor="slurm", output=tmp_path / "s", quiet=True,
+                              cluster="local", time_min=10)
+    assert res["executor"] == "slurm" and res["finished"] == ["configuration-4/seed-1"]
+    assert list((tmp_path / "s" / "slurm").iterdir())                  # submitit's job files
+
+
+def test_a_failing_variant_does_not_stop_the_others(tmp_path, root):
+    bad = tmp_path / "templates"
+    shutil.copytree(root / "templates", bad)
+    with open(bad / "compress.lmp", "a") as fh:    # LAMMPS refuses this only at compression
         fh.write("unfix no_such_fix\n")
-
-    def broken(cfg, n):
-        v = real_variant(cfg, n)
-        if n == 45:
-            v = dataclasses.replace(v, run=dataclasses.replace(v.run, templates=str(templates)))
-        return v
-    monkeypatch.setattr(study_mod, "variant", broken)
-    res = study_mod.run_study(STUDY, jobs=2, output=tmp_path / "s", quiet=True)
-    assert res["finished"] == [4] and list(res["failed"]) == [45]
-    assert (tmp_path / "s" / "config_4" / "summary.json").is_file()
-    log = (tmp_path / "s" / "logs" / "config_45.log").read_text()
-    assert "run failed" in log and "no_such_fix" in log and "compress.lmp:" in log
-    assert (tmp_path / "s" / "config_45" / "results.h5").is_file()    # files so far are kept
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(STUDY.read_text().replace(
+        'vary = { "breakage.configuration" = [4, 45] }\nseeds = 2',
+        f'vary = {{ "run.templates" = ["{root / "templates"}", "{bad}"] }}\nseeds = 1'))
+    res = study_mod.run_study(sweep, jobs=2, output=tmp_path / "s", quiet=True)
+    assert len(res["finished"]) == 1 and len(res["failed"]) == 1
+    (name, error), = res["failed"].items()
+    assert "no_such_fix" in error and "compress.lmp:" in error
+    assert "## Failed runs" in (tmp_path / "s" / "report" / "report.md").read_text()
 
 
-def test_bad_study_files(tmp_path):
+@pytest.mark.parametrize("study, message", [
+    ("[study]\nvary = { \"breakage.configuraton\" = [4] }\n", r"\[study\]\.vary\.\"breakage\.configuraton\": not a configuration key"),
+    ("[study]\nvary = { \"breakage.configuration\" = [4, 7] }\n", r"\[study\]\.vary \(\"breakage\.configuration\" = 7\): \[breakage\]\.configuration = 7: must be one of"),
+    ("[study]\nseeds = 0\n", r"\[study\]\.seeds = 0: must be an int in \[1, 10000\]"),
+    ("[study]\nspecimen = \"each\"\n", r"\[study\]\.specimen = 'each': must be one of 'shared', 'per_seed'"),
+    ("[study]\nrepeat = 3\n", r"\[study\]\.repeat: unknown key"),
+    ("[run]\nname = 'x'\n", r"\[study\] table"),
+])
+def test_bad_study_files_are_refused_in_one_line(tmp_path, study, message):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[study]\nconfigurations = [4, 7]\n")
-    with pytest.raises(ConfigError, match=r"\[study\].configurations"):
+    bad.write_text(study)
+    with pytest.raises(ConfigError, match=message) as exc:
         study_mod.load_study(bad)
-    bad.write_text("[run]\nname = 'x'\n")
-    with pytest.raises(ConfigError, match=r"\[study\] table"):
-        study_mod.load_study(bad)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_missing_scheduler_library_names_the_extra(tmp_path, monkeypatch):
+    import builtins
+    real = builtins.__import__
+
+    def no_dask(name, *a, **kw):
+        if name.startswith("distributed"):
+            raise ImportError(name)
+        return real(name, *a, **kw)
+    monkeypatch.setattr(builtins, "__import__", no_dask)
+    import importlib
+    monkeypatch.setattr(importlib, "import_module", lambda name, *a: no_dask(name))
+    with pytest.raises(study_mod.ExecutorError, match=r"needs the Python package 'distributed': pip install -e '\.\[cluster\]'"):
+        study_mod.executors.make_executor("dask", tmp_path)

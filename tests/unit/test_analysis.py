@@ -162,3 +162,28 @@ def test_generation_and_event_tables():
     assert t["mass_percent"] == pytest.approx([66.666666, 25.0, 8.333333], rel=1e-5)
     e = event_table([0, 0, 1])
     assert list(e["events"]) == [2, 1] and e["total"] == 3
+
+
+@pytest.mark.parametrize("fit", ["paper", "sizes", "even"])
+def test_every_fit_gives_back_the_exponent_of_a_power_law(fit):
+    d = _power_law_sample(2.5, 200000, 1e-4, 1e-1)
+    f = fractal_dimension(d, fit, d_lo=2e-4, d_hi=2e-3)
+    assert abs(f.alpha - 2.5) < 0.03 and f.r2 > 0.99 and f.points >= 20
+
+
+def test_the_fits_differ_in_their_points_and_range():
+    d = np.concatenate([_power_law_sample(2.5, 5000, 1e-4, 2e-3), np.linspace(2.5e-3, 5e-3, 300)])
+    paper = fractal_dimension(d, "paper")
+    assert paper.points == len(d) and paper.d_lo == d.min() and paper.d_hi == d.max()
+    frag = fractal_dimension(d, "fragments", d_initial_min=2.5e-3)
+    assert frag.d_hi == 2.5e-3 and frag.points == len(np.unique(d[d < 2.5e-3]))
+    # the same gradation, other points: another alpha (why every alpha names its fit)
+    assert abs(frag.alpha - paper.alpha) > 0.1
+    with pytest.raises(ValueError, match="fit must be one of"):
+        fractal_dimension(d, "median")
+
+
+def test_mass_diameter_is_the_size_of_the_mass():
+    from pycrush.analysis.run import mass_diameter
+    # a 2 mm sphere of 2650 kg/m3: m = 2650 x pi/6 x (2e-3)^3 = 1.1100e-5 kg
+    assert mass_diameter(1.1100294e-5, 2650.0) == pytest.approx(2e-3, rel=1e-6)

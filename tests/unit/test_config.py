@@ -143,3 +143,19 @@ def test_protocol_table_selects_a_protocol_and_validates_its_keys():
         config_from_dict({"protocol": {"grains": 5}})      # the oedometer has no such key
     # round trip through the written file
     assert config_from_dict(tomllib.loads(to_toml(cfg))).as_dict() == cfg.as_dict()
+
+
+@pytest.mark.parametrize("old, new", [("ramp_steps", "ramp_duration_s"), ("check_interval", "check_interval_s"),
+                                      ("ramp_update_every", "ramp_update_interval_s")])
+def test_step_counted_keys_are_refused_naming_their_replacement(old, new):
+    with pytest.raises(ConfigError, match=rf"\[breakage\]\.{old}: no longer a key; use {new} \(simulated seconds") as exc:
+        config_from_dict({"breakage": {old: 100}})
+    assert "\n" not in str(exc.value)
+
+
+def test_consolidation_mode_and_expansion_choices():
+    assert config_from_dict({}).consolidation.mode == "isotropic"
+    with pytest.raises(ConfigError, match=r"\[consolidation\]\.mode = 'triaxial': must be one of 'isotropic', 'k0'"):
+        config_from_dict({"consolidation": {"mode": "triaxial"}})
+    with pytest.raises(ConfigError, match=r"\[breakage\]\.expansion = 'instant': must be one of"):
+        config_from_dict({"breakage": {"expansion": "instant"}})

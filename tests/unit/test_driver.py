@@ -21,8 +21,9 @@ K = 1e6           # fake contact stiffness [N/m]
 def _grain_cfg(**breakage):
     return config(compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
                                "snapshot_interval_mm": 0.2},
-                  breakage={"enabled": True, "configuration": 4, "check_interval": 5,
-                            "ramp_steps": 200, "ramp_update_every": 10, "comminution_limit": 0.1,
+                  breakage={"enabled": True, "configuration": 4, "check_interval_s": 3.2e-6,
+                            "ramp_duration_s": 1.28e-4, "ramp_update_interval_s": 6.4e-6,
+                            "comminution_limit": 0.1,
                             **breakage})
 
 
@@ -51,7 +52,9 @@ def test_snapshots_land_exactly_on_their_displacements(tmp_path):
 
 
 def test_servo_consolidates_both_plates_to_the_target(tmp_path):
-    cfg = config(consolidation={"stress_kpa": 100.0, "tolerance": 0.02, "chunk_steps": 200})
+    # k0: the plates only (the side wall, far from these grains, would chase nothing)
+    cfg = config(consolidation={"mode": "k0", "stress_kpa": 100.0, "tolerance": 0.02,
+                                "chunk_steps": 200})
     centres, radii = square_layer(2, R)
     centres[:, 2] -= 0.02e-3                  # pressed 20 um into the bottom plate: preloaded
     d = placed_driver(cfg, tmp_path, centres, radii, consolidate=True)
@@ -91,19 +94,21 @@ def test_a_grain_breaks_at_its_limit_and_its_fragments_are_booked(tmp_path):
     for i, par, gen in zip(last.id, last.parent, last.generation):
         assert (par, gen) == (born[int(i)][0], born[int(i)][1] + 1)
     assert not hook.growing and not last.growing.any()
-    # a fragment that broke again did so only after its ramp (200 steps)
-    birth = {f: s for s, f0, m in zip(ev["step"], ev["first_fragment_id"], ev["fragments"])
+    # a fragment that broke again did so only after its ramp (0.128 ms)
+    birth = {f: t for t, f0, m in zip(ev["time"], ev["first_fragment_id"], ev["fragments"])
              for f in range(int(f0), int(f0) + m)}
-    assert all(s - birth[int(p)] >= 200 for s, p in zip(ev["step"], ev["parent_id"]) if int(p) in birth)
+    assert all(t - birth[int(p)] >= 1.28e-4 * (1 - 1e-9)
+               for t, p in zip(ev["time"], ev["parent_id"]) if int(p) in birth)
     # the energy book: growth work booked, never negative
     assert d.energy.growth_work > 0
 
 
 def test_fragments_grow_linearly_to_the_parents_volume(tmp_path):
-    """Snapshots every 10 um during a 2000-step ramp: every fragment's radius grows linearly
-    in steps to the radius of its own mass, s x inscribed x k (k <= 1 when
+    """Snapshots every 10 um during a 1.28 ms ramp: every fragment's radius grows linearly in
+    simulated time to the radius of its own mass, s x inscribed x k (k <= 1 when
     the parent was pressed into a plate), and its mass is fixed from the start."""
-    cfg = _grain_cfg(ramp_steps=2000)
+    # radii updated after every chunk (else a snapshot sees the radius of the last update)
+    cfg = _grain_cfg(ramp_duration_s=1.28e-3, ramp_update_interval_s=1e-12)
     cfg = cfg.__class__(**{**cfg.__dict__, "compression": cfg.compression.__class__(
         plate_speed_m_s=0.05, displacement_mm=0.75, snapshot_interval_mm=0.01)})
     d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K)
@@ -111,23 +116,23 @@ def test_fragments_grow_linearly_to_the_parents_volume(tmp_path):
     ev = read_table(tmp_path / "results.h5", "events")
     comp = read_table(tmp_path / "results.h5", "compression")
     from pycrush.io.dumps import read_atom_dump
-    ramp_start = ev["step"][0]
+    ramp_start, T = ev["time"][0], 1.28e-3
     ages, shortfall, masses = [], [], []
     for k in range(len(comp["index"])):
         p = read_atom_dump(tmp_path / "snapshots" / f"atoms.{k:04d}.lammpstrj")
         frag = p.parent == 1
-        if frag.any() and ramp_start < comp["step"][k]:
+        if frag.any() and ramp_start < comp["time"][k]:
             r_final = (3 * p.mass[frag] / (4 * np.pi * cfg.simulation_density)) ** (1 / 3)
-            ages.append(comp["step"][k] - ramp_start)
+            ages.append(comp["time"][k] - ramp_start)
             shortfall.append(1 - p.radius[frag] / r_final)        # per fragment
             masses.append(np.sort(p.mass[frag]))
     ages = np.array(ages)
     shortfall = np.array(shortfall)
-    during = ages < 2000
+    during = ages < T * (1 - 1e-9)
     assert during.sum() >= 4 and (~during).sum() >= 1
     # linear ramp: shortfall = (1 - r0/r1) (1 - age/T); a snapshot follows the chunk whose end
     # updated the radii, so age is the snapshot's own
-    per_fragment = shortfall[during] / (1 - ages[during] / 2000)[:, None]
+    per_fragment = shortfall[during] / (1 - ages[during] / T)[:, None]
     # (dumps keep 10 digits of each radius)
     np.testing.assert_allclose(per_fragment, np.broadcast_to(per_fragment[0], per_fragment.shape), rtol=1e-7)
     assert np.all(per_fragment[0] > 0)
@@ -190,16 +195,66 @@ def test_guards_stop_a_kinetic_energy_above_the_energy_fed_in(tmp_path):
 
 
 def test_warnings_are_kept_once_and_reach_the_summary(tmp_path, capsys):
-    """A 2-step ramp of a grain crushed between the plates: the fragments' kinetic energy
-    after the ramp is far above the energy fed in (warned, once, on stderr and in
-    summary.json), and they then fly out of the box: the run stops, the warning is kept."""
+    """A ramp of 1.3 us (a few steps) for a grain crushed between the plates: the fragments'
+    kinetic energy after each ramp is far above the energy fed in - warned once per ramp, on
+    stderr and in summary.json, which keeps it whether the run then finishes or the fragments fly out of
+    the box and stop it."""
     from pycrush.engine import LostAtomsError
-    cfg = _grain_cfg(ramp_steps=2, ramp_update_every=1)
+    cfg = _grain_cfg(ramp_duration_s=1.28e-6, ramp_update_interval_s=6.4e-7)
     d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K)
-    with pytest.raises(LostAtomsError):
+    try:
         d.run()
+    except (LostAtomsError, RunFailed):
+        pass
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert len(summary["warnings"]) == 1 and summary["warnings"] == d.warnings
-    assert "the ramp may be too short" in summary["warnings"][0]
-    assert capsys.readouterr().err.count("pycrush: warning:") == 1
-    assert not summary["complete"]
+    assert summary["warnings"] and summary["warnings"] == d.warnings     # kept once each
+    assert all("the ramp may be too short" in w for w in summary["warnings"])
+    assert capsys.readouterr().err.count("pycrush: warning:") == len(d.warnings)
+
+
+class Trace(Hook):
+    """Records (time, displacement) after every chunk."""
+    name = "trace"
+
+    def __init__(self):
+        self.rows = []
+
+    def after_chunk(self, ctx, steps):
+        self.rows.append((ctx.time, ctx.loading_state()["displacement"]))
+
+
+def test_quasi_static_expansion_holds_the_walls_while_fragments_grow(tmp_path):
+    """expansion = quasi_static: at the check that breaks the grain the plates stop, the
+    fragments grow in 10 increments with relaxation, then the plates go on. The time the
+    hold took passes without displacement; the fragments leave the hold full-grown and
+    breakable (nothing is left growing)."""
+    trace = Trace()
+    cfg = _grain_cfg(expansion="quasi_static", expansion_increments=10, relax_tolerance=0.05)
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K, hooks=[trace])
+    d.run()
+    ch = read_table(tmp_path / "results.h5", "checks")
+    held = ch["hold_time"][ch["broken"] > 0]
+    assert len(held) >= 1 and np.all(held > 0)
+    assert np.all(ch["unbalanced_ratio"][ch["broken"] > 0] < 0.05) or \
+        np.all(ch["relax_time"][ch["broken"] > 0] >= cfg.breakage.relax_max_s * (1 - 1e-9))
+    t, x = np.array(trace.rows).T
+    rate = 2 * cfg.compression.plate_speed            # closing speed while loading
+    lost = (np.diff(t) * rate - np.diff(x))          # displacement a chunk did not make
+    k = int(np.argmax(lost))
+    assert lost[k] == pytest.approx(rate * held[0], rel=1e-6)
+    assert np.sum(lost > 1e-12) == len(held)          # only the holds stopped the plates
+    assert read_table(tmp_path / "results.h5", "compression")["displacement"][-1] == pytest.approx(0.8e-3)
+    assert not d.hook("breakage").growing
+
+
+def test_ignored_sibling_contacts_are_the_same_parents_fragments():
+    from pycrush.breakage.hook import BreakageHook
+    from pycrush.state import ContactEnds
+    hook = BreakageHook(_grain_cfg(sibling_contacts="ignore"))
+    ends = ContactEnds(pid=np.array([5, 6, 7, 5]), other=np.array([6, 5, 9, -1]),
+                       force=np.ones(4), r_particle=np.ones(4), r_other=np.ones(4),
+                       strength=np.ones(4), growing=np.zeros(4, np.int64),
+                       parent=np.array([1, 1, 1, 1]), parent_other=np.array([1, 1, 2, 0]),
+                       owned=np.ones(4, bool))
+    assert list(hook._ignored(ends)) == [True, True, False, False]
+    assert BreakageHook(_grain_cfg())._ignored(ends) is None        # "count": nothing ignored

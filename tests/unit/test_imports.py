@@ -40,8 +40,10 @@ def test_only_the_engine_imports_lammps():
 def test_benchmarks_and_workflows_import(root):
     """Scripts outside the package import what exists (a stale import fails here)."""
     import importlib.util
+    import sys
+    sys.path.insert(0, str(root / "benchmarks"))         # (benchmarks import their helpers)
     for path in sorted((root / "benchmarks").glob("*.py")) + sorted((root / "workflows").glob("*.py")):
         spec = importlib.util.spec_from_file_location(f"_check_{path.stem}", path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)          # top-level imports only; main() is not run
-        assert hasattr(module, "main"), path
+        assert hasattr(module, "main") or path.stem == "ensemble", path

@@ -1,0 +1,40 @@
+r"""Ensembles over seeds: mean, standard error, and whether a difference is resolved.
+
+For n runs of a variant with values x_i: mean m = (1/n) sum x_i, standard error
+se = s / sqrt(n) with the sample standard deviation s (n - 1 in the denominator; nan for
+n = 1). A difference between two variants, d = m_b - m_a, has se_d = sqrt(se_a^2 + se_b^2)
+(independent ensembles); it is *resolved* when |d| > 2 se_d (about 95 % for normal errors).
+Curves (one value per snapshot, snapshots at the same displacement in every run) are
+averaged snapshot by snapshot.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def mean_se(values) -> tuple[float, float, int]:
+    """(mean, standard error, n) of the finite values."""
+    v = np.asarray([x for x in values if x is not None], float)
+    v = v[np.isfinite(v)]
+    n = len(v)
+    if n == 0:
+        return np.nan, np.nan, 0
+    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan, n
+
+
+def difference(a: tuple, b: tuple) -> tuple[float, float, bool]:
+    """(b - a, its standard error, resolved) for two (mean, se, n) tuples."""
+    d = b[0] - a[0]
+    se = float(np.hypot(a[1], b[1]))
+    return float(d), se, bool(np.isfinite(se) and abs(d) > 2 * se)
+
+
+def curve_mean_se(curves) -> tuple[np.ndarray, np.ndarray]:
+    """Snapshot-by-snapshot mean and standard error of curves (truncated to the shortest)."""
+    curves = [np.asarray(c, float) for c in curves]
+    if not curves:
+        return np.zeros(0), np.zeros(0)
+    n = min(len(c) for c in curves)
+    c = np.array([c[:n] for c in curves])
+    se = c.std(axis=0, ddof=1) / np.sqrt(len(c)) if len(c) > 1 else np.full(n, np.nan)
+    return c.mean(axis=0), se

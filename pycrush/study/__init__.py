@@ -1,0 +1,171 @@
+"""Studies: variants of a configuration x breakage seeds, run through an executor, compared
+as ensembles (mean ± standard error) in one report.
+
+Layout of the study folder (``[run].output`` or ``runs/<run.name>``)::
+
+    specimens/<name>/           pycrush run --stop-after consolidate: one per distinct
+                                preparation (shared by every run that needs the same one)
+    runs/<variant>/seed-<N>/    pycrush run --from-specimen specimens/<name> (own checkpoints)
+    runs/<variant>/seed-<N>.toml  that run's configuration
+    logs/<variant>_seed-<N>.log the run's output
+    report/                     report.md, figures (PNG + PDF), study.h5
+
+Every run is its own process (locally ``--jobs`` at a time, on Dask workers, or as SLURM
+jobs), so a run that fails stops alone and is listed in the report with its error;
+``--resume`` skips finished runs and continues unfinished ones from their checkpoints, under
+every executor. ``[cluster]`` in the study file may set ``executor``, ``jobs``, ``mpi``,
+``scheduler``, ``partition`` and ``time_min`` (command-line flags win).
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+from ..config import ConfigError, to_toml
+from ..run.checkpoint import read_checkpoint, run_is_complete
+from .executors import EXECUTORS, ExecutorError, make_executor
+from .plan import RunPlan, StudyPlan, load_study
+
+__all__ = ["load_study", "run_study", "StudyPlan", "RunPlan", "ExecutorError", "EXECUTORS"]
+
+CLUSTER_KEYS = ("executor", "jobs", "mpi", "scheduler", "partition", "time_min")
+
+
+def cluster_options(path: Path) -> dict:
+    """The ``[cluster]`` table of a study file (validated keys)."""
+    data = tomllib.loads(Path(path).read_text()).get("cluster", {})
+    for key in data:
+        if key not in CLUSTER_KEYS:
+            raise ConfigError(f"[cluster].{key}: unknown key; allowed keys: {', '.join(CLUSTER_KEYS)}")
+    if "executor" in data and data["executor"] not in EXECUTORS:
+        raise ConfigError(f"[cluster].executor = {data['executor']!r}: must be one of "
+                          f"{', '.join(repr(e) for e in EXECUTORS)}")
+    return data
+
+
+def _pycrush(mpi: int) -> list[str]:
+    exe = [sys.executable, "-m", "pycrush.cli"]
+    if mpi > 1:
+        return [str(Path(sys.executable).parent / "mpiexec"), "-n", str(mpi)] + exe
+    return exe
+
+
+def _last_line(log: Path) -> str:
+    try:
+        lines = [l for l in log.read_text(errors="replace").replace("\r", "\n").splitlines() if l.strip()]
+    except OSError:
+        return "no output"
+    errors = [l for l in lines if "error" in l.lower() or "failed" in l.lower()]
+    return (errors or lines or ["no output"])[-1].strip()[:300]
+
+
+def run_study(study_file: str | Path, executor: str | None = None, jobs: int | None = None,
+              mpi: int | None = None, resume: bool = False, output: str | Path | None = None,
+              overwrite: bool = False, quiet: bool = False, **executor_options) -> dict:
+    """Run (or resume) every run of a study and write its report; returns a summary dict
+    (study_dir, finished, failed {run: error}, report, wall_time)."""
+    plan = load_study(study_file)
+    opts = cluster_options(Path(study_file))
+    executor = executor or opts.get("executor", "local")
+    jobs = jobs or opts.get("jobs", 1)
+    mpi = mpi or opts.get("mpi", 1)
+    for key in ("scheduler", "partition", "time_min"):
+        if executor_options.get(key) is None and key in opts:
+            executor_options[key] = opts[key]
+    study_dir = Path(output) if output else plan.cfg.run_dir()
+    if study_dir.exists() and any(study_dir.iterdir()) and not (resume or overwrite):
+        raise FileExistsError(f"study folder {study_dir} exists; pass --resume to continue it or "
+                              f"--overwrite to start again")
+    if overwrite and not resume and study_dir.exists():
+        shutil.rmtree(study_dir)
+    for sub in ("logs", "specimens", "runs"):
+        (study_dir / sub).mkdir(parents=True, exist_ok=True)
+    say = (lambda *a: None) if quiet else (lambda msg: print(msg, flush=True))
+    t0 = time.monotonic()
+    ex = make_executor(executor, study_dir / "slurm", jobs=jobs, ranks=mpi,
+                       **{k: v for k, v in executor_options.items() if v is not None})
+    try:
+        failed_specimens = _prepare_specimens(plan, study_dir, ex, mpi, resume, say)
+        failed = _compress(plan, study_dir, ex, mpi, resume, failed_specimens, say)
+    finally:
+        ex.close()
+    finished = [r.name for r in plan.runs if r.name not in failed]
+    for name, err in failed.items():
+        say(f"study: {name} FAILED: {err}")
+    report = None
+    if finished:
+        from .report import write_study_report
+        report = write_study_report(study_dir, plan, failed, quiet=quiet)
+        say(f"study: report in {report}")
+    return dict(study_dir=str(study_dir), finished=finished, failed=failed, report=str(report),
+                wall_time=time.monotonic() - t0, executor=executor)
+
+
+def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0) -> dict:
+    """Exit code of every future; a status line every ``quiet_every`` s while waiting."""
+    last = 0.0
+    while True:
+        states = {k: ex.state(f) for k, f in futures.items()}
+        if all(s == "done" for s in states.values()):
+            break
+        if time.monotonic() - last > quiet_every:
+            last = time.monotonic()
+            counts = {s: sum(v == s for v in states.values()) for s in ("done", "running", "queued")}
+            say(f"study: {what}: {counts['done']} done, {counts['running']} running, "
+                f"{counts['queued']} queued")
+        time.sleep(0.5)
+    codes = {}
+    for k, f in futures.items():
+        try:
+            codes[k] = f.result()
+        except Exception as exc:  # noqa: BLE001 - a scheduler's failure is one run's failure
+            codes[k] = str(exc).strip().splitlines()[-1][:300] if str(exc).strip() else repr(exc)
+    return codes
+
+
+def _prepare_specimens(plan: StudyPlan, study_dir: Path, ex, mpi, resume, say) -> dict:
+    futures = {}
+    for name, cfg in plan.specimens.items():
+        folder = study_dir / "specimens" / name
+        if resume and (folder / "checkpoint.json").is_file() and \
+                read_checkpoint(folder)["stage"] == "consolidate":
+            continue
+        toml = study_dir / "specimens" / f"{name}.toml"
+        toml.write_text(to_toml(cfg))
+        say(f"study: preparing and consolidating {name}")
+        futures[name] = ex.submit(_pycrush(mpi) + ["run", str(toml), "-o", str(folder), "--overwrite",
+                                                   "--stop-after", "consolidate", "-q"],
+                                  study_dir / "logs" / f"{name}.log")
+    codes = _wait(ex, futures, say, "specimens") if futures else {}
+    return {n: _last_line(study_dir / "logs" / f"{n}.log") for n, c in codes.items() if c != 0}
+
+
+def _compress(plan: StudyPlan, study_dir: Path, ex, mpi, resume, failed_specimens, say) -> dict:
+    failed, futures = {}, {}
+    for run in plan.runs:
+        run_dir = study_dir / "runs" / run.variant / f"seed-{run.seed}"
+        toml = study_dir / "runs" / run.variant / f"seed-{run.seed}.toml"
+        log = study_dir / "logs" / f"{run.variant}_seed-{run.seed}.log"
+        if run.specimen in failed_specimens:
+            failed[run.name] = f"its specimen failed: {failed_specimens[run.specimen]}"
+            continue
+        if resume and run_is_complete(run_dir):
+            continue
+        if resume and (run_dir / "checkpoint.json").is_file() and \
+                json.loads((run_dir / "checkpoint.json").read_text())["stage"] in ("compress",):
+            args = ["run", str(toml), "-o", str(run_dir), "--resume", "-q"]
+        else:
+            toml.parent.mkdir(parents=True, exist_ok=True)
+            toml.write_text(to_toml(run.cfg))
+            args = ["run", str(toml), "-o", str(run_dir), "--overwrite", "-q",
+                    "--from-specimen", str(study_dir / "specimens" / run.specimen)]
+        futures[run.name] = ex.submit(_pycrush(mpi) + args, log)
+    codes = _wait(ex, futures, say, "runs") if futures else {}
+    for run in plan.runs:
+        if run.name in codes and codes[run.name] != 0:
+            failed[run.name] = _last_line(study_dir / "logs" / f"{run.variant}_seed-{run.seed}.log")
+    return failed

@@ -1,0 +1,122 @@
+"""The study report: per variant the ensemble mean ± standard error of every headline number,
+the differences between neighbouring variants with their standard errors (resolved or not),
+curves as mean with a band, failed runs with their errors, and study.h5.
+
+study.h5 layout::
+
+    /runs/<column>            one row per finished run: variant, seed, the varied keys (each a
+                              column named after its key), every headline number
+    /series/<variant>/seed-N/<quantity>   the run's per-snapshot series (stress, e, B_r, ...)
+    attrs of /                keys (the varied keys), seeds
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..analysis.ensemble import curve_mean_se, difference, mean_se
+from ..analysis.report import HEADLINE_NAMES, _fmt, _table, headline
+from ..analysis.run import analyze_run, load_analysis
+from ..io.atomic import atomic_path
+from .plan import StudyPlan
+
+SERIES = ("stress_vertical", "void_ratio", "relative_breakage", "alpha", "p_mean",
+          "fabric_deviator", "strain", "particles")
+
+
+def _pm(t) -> str:
+    m, se, n = t
+    if not np.isfinite(m):
+        return "–"
+    return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g} (n = 1)"
+
+
+def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bool = True) -> Path:
+    from ..plotting.ensemble import write_figures as band_figures
+    from ..plotting.study import write_figures as overlay_figures
+    heads, analyses = {}, {}
+    for run in plan.runs:
+        if run.name in failed:
+            continue
+        d = study_dir / "runs" / run.variant / f"seed-{run.seed}"
+        analyze_run(d, progress=not quiet)
+        a = load_analysis(d)
+        analyses[run.name] = a
+        heads[run.name] = headline(a, json.loads((d / "summary.json").read_text()))
+    variants = plan.variants
+    numeric = [k for k, v in next(iter(heads.values())).items() if not isinstance(v, str)]
+    ens = {}
+    for v in variants:
+        names = [r.name for r in plan.runs if r.variant == v and r.name in heads]
+        ens[v] = {k: mean_se([heads[n][k] for n in names]) for k in numeric}
+        ens[v]["names"] = names
+    out = study_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    # figures: ensemble bands, and seed 1 of every variant overlaid
+    curves = {}
+    for v in variants:
+        runs = [analyses[n]["series"] for n in ens[v]["names"]]
+        if runs:
+            curves[v] = {k: curve_mean_se([s[k] for s in runs]) for k in SERIES}
+            curves[v]["runs"] = len(runs)
+    figures = band_figures(curves, out) if curves else []
+    first = {v: analyses[ens[v]["names"][0]] for v in variants if ens[v]["names"]}
+    figures += overlay_figures(first, out / "seed-1")
+    keys = [k for k in ("alpha", "relative_breakage", "p_y_MPa", "events", "particles", "e_start",
+                        "e_final", "stress_final_MPa", "wall_time_s") if k in numeric]
+    lines = ["# pycrush study report", "",
+             f"{len(plan.runs)} runs: {len(variants)} variant(s) of {', '.join(plan.keys) or 'nothing'} "
+             f"x {plan.seeds} breakage seed(s); specimen {plan.specimen_mode}. Values are ensemble "
+             f"means ± standard errors over the seeds (n runs each).", "",
+             "## Headline numbers per variant", "",
+             _table(["variant", "n"] + [HEADLINE_NAMES.get(k, k) for k in keys],
+                    [[v, len(ens[v]["names"])] + [_pm(ens[v][k]) for k in keys] for v in variants]), ""]
+    if len(variants) > 1:
+        rows = []
+        for a, b in zip(variants[:-1], variants[1:]):
+            cells = []
+            for k in keys:
+                d, se, resolved = difference(ens[a][k], ens[b][k])
+                cells.append("–" if not np.isfinite(d) else
+                             f"{d:+.3g} ± {se:.2g}" + (" **resolved**" if resolved else ""))
+            rows.append([f"{b} − {a}"] + cells)
+        lines += ["## Differences between neighbouring variants", "",
+                  "A difference is resolved when it exceeds twice its standard error "
+                  "(sqrt(se_a² + se_b²)).", "",
+                  _table(["difference"] + [HEADLINE_NAMES.get(k, k) for k in keys], rows), ""]
+    if failed:
+        lines += ["## Failed runs", "", _table(["run", "error"], [[n, e] for n, e in failed.items()]), ""]
+    lines += ["## Every run", "",
+              _table(["run"] + [HEADLINE_NAMES.get(k, k) for k in keys],
+                     [[n] + [heads[n][k] for k in keys] for n in heads]), "",
+              "## Figures", "", "Ensemble means with ± 1 standard error bands:", ""]
+    lines += [f"![{p.stem}]({p.name})" for p in figures if p.suffix == ".png" and p.parent == out]
+    lines += ["", "Seed 1 of every variant (gradations, roses, PDFs do not average):", ""]
+    lines += [f"![{p.stem}](seed-1/{p.name})" for p in figures if p.suffix == ".png" and p.parent != out]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    _write_h5(out / "study.h5", plan, heads, analyses, numeric)
+    return path
+
+
+def _write_h5(path: Path, plan: StudyPlan, heads: dict, analyses: dict, numeric: list) -> None:
+    runs = [r for r in plan.runs if r.name in heads]
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as h5:
+            g = h5.create_group("runs")
+            g["variant"] = np.array([r.variant for r in runs], dtype="S")
+            g["seed"] = np.array([r.seed for r in runs])
+            for key in plan.keys:
+                values = [r.values[key] for r in runs]
+                g[key] = np.array(values, dtype="S" if isinstance(values[0], str) else None)
+            for k in numeric:
+                g[k] = np.array([heads[r.name][k] for r in runs], float)
+            for r in runs:
+                s = h5.create_group(f"series/{r.variant}/seed-{r.seed}")
+                for k in SERIES:
+                    s[k] = np.asarray(analyses[r.name]["series"][k])
+            h5.attrs["keys"] = ",".join(plan.keys)
+            h5.attrs["seeds"] = plan.seeds
