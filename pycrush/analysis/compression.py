@@ -7,6 +7,8 @@ Methods (``method=``):
   yield of a crushable sand, cf. Casagrande's for clays).
 - ``"max_curvature"``: p_y at the largest curvature kappa = |e''| / (1 + e'^2)^(3/2) of a
   smoothing spline through e(log10 sigma).
+The compression index C_c = -de/dlog10(sigma_v) is the slope of a straight line through the
+points above p_y (the normal compression line of a crushable sand).
 The caller passes the loading points only: pycrush.analysis.run drops the start of loading
 (the consolidation point, at the consolidation stress), which lies off the compression line.
 """
@@ -45,3 +47,14 @@ def yield_stress(stress, void_ratio, method: str = "bilinear", min_points: int =
         inner = slice(25, -25)   # the spline's ends are poorly constrained
         return float(10 ** xs[inner][np.argmax(kappa[inner])])
     raise ValueError(f"method must be one of {METHODS}")
+
+
+def compression_index(stress, void_ratio, p_y: float, min_points: int = 2) -> float:
+    """C_c = -de/dlog10(sigma_v) fitted to the points with sigma_v > p_y (nan when fewer than
+    ``min_points`` lie there)."""
+    s = np.asarray(stress, float)
+    e = np.asarray(void_ratio, float)
+    above = np.isfinite(s) & (s > p_y) if np.isfinite(p_y) else np.zeros(len(s), bool)
+    if above.sum() < min_points:
+        return np.nan
+    return float(-np.polyfit(np.log10(s[above]), e[above], 1)[0])

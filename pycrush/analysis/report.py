@@ -17,11 +17,36 @@ def headline(a: dict, summary: dict | None = None) -> dict:
                p_y_MPa=at.get("p_y_bilinear", np.nan) / 1e6, events=int(at.get("events_total", 0)),
                particles=int(s["particles"][-1]), e_start=s["void_ratio"][0],
                e_final=s["void_ratio"][-1], stress_final_MPa=s["stress_vertical"][-1] / 1e6)
+    row.update(claim_numbers(a))
     if summary:
         comp = summary.get("stages", {}).get("compress", {})
         row["wall_time_s"] = comp.get("wall_time", np.nan)
         row["atom_steps_per_s"] = comp.get("atom_steps_per_s", np.nan)
     return row
+
+
+def claim_numbers(a: dict) -> dict:
+    """What the paper's comparisons of fragment configurations are about, from one run:
+    compressibility C_c and the mean particle stress after yield, the onset stress, and at
+    the last snapshot the fabric anisotropy Phi_1 - Phi_3, the particle-particle contacts,
+    their mean normal force, the mean and most frequent coordination number and the highest
+    generation."""
+    from .compression import compression_index
+    s, at = a["series"], a["attrs"]
+    p_y = at.get("p_y_bilinear", np.nan)
+    loading = np.arange(len(s["stress_vertical"])) > 0
+    after = loading & (s["stress_vertical"] > p_y) if np.isfinite(p_y) else np.zeros(len(loading), bool)
+    last = {k: (s[k][-1] if k in s and len(s[k]) else np.nan)
+            for k in ("fabric_deviator", "contacts", "normal_force_mean", "coordination_mean",
+                      "coordination_mode", "generation_max")}
+    return dict(compression_index=compression_index(s["stress_vertical"][loading],
+                                                    s["void_ratio"][loading], p_y),
+                p_mean_after_yield_MPa=float(np.mean(s["p_mean"][after]) / 1e6) if after.any() else np.nan,
+                onset_stress_MPa=at.get("onset_stress", np.nan) / 1e6,
+                anisotropy_final=last["fabric_deviator"], contacts_final=last["contacts"],
+                normal_force_mean_N=last["normal_force_mean"],
+                coordination_final=last["coordination_mean"],
+                coordination_peak=last["coordination_mode"], generation_max=last["generation_max"])
 
 
 HEADLINE_NAMES = {
@@ -31,6 +56,11 @@ HEADLINE_NAMES = {
     "e_start": "e (start of loading)", "e_final": "e (final)",
     "stress_final_MPa": "sigma_v final [MPa]", "wall_time_s": "wall time [s]",
     "atom_steps_per_s": "atom-steps per s",
+    "compression_index": "C_c after yield", "p_mean_after_yield_MPa": "mean particle stress after yield [MPa]",
+    "onset_stress_MPa": "onset of crushing [MPa]", "anisotropy_final": "Phi_1 - Phi_3 (final)",
+    "contacts_final": "contacts (final)", "normal_force_mean_N": "mean f_n (final) [N]",
+    "coordination_final": "mean Z (final)", "coordination_peak": "PDF peak of Z (final)",
+    "generation_max": "highest generation",
 }
 
 
@@ -53,10 +83,14 @@ def write_report(runs: dict, run_dirs: dict, out: Path, figures: list[Path]) -> 
         summary_path = Path(run_dirs[label]) / "summary.json"
         summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
         heads[label] = headline(a, summary)
-    keys = list(next(iter(heads.values())).keys())
+    mechanics = list(claim_numbers(next(iter(runs.values()))).keys())
+    keys = [k for k in next(iter(heads.values())).keys() if k not in mechanics]
     parts += ["## Headline numbers (final snapshot)", "",
               _table(["run"] + [HEADLINE_NAMES.get(c, c) for c in keys],
                      [[k] + [h.get(c, "") for c in keys] for k, h in heads.items()]), "",
+              "## Compressibility, fabric and contacts", "",
+              _table(["run"] + [HEADLINE_NAMES.get(c, c) for c in mechanics],
+                     [[k] + [h.get(c, "") for c in mechanics] for k, h in heads.items()]), "",
               f"alpha: fractal dimension of N(D > d) = k d^-alpha (fit: "
               f"{next(iter(runs.values()))['attrs'].get('alpha_fit', 'paper')}, see "
               f"pycrush/analysis/fractal.py); sizes are of the particles' masses; B_r: Hardin's relative "

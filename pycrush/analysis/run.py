@@ -50,6 +50,8 @@ UNITS = {"id": "", "diameter": "m (of the mass: growing fragments at their final
          "alpha_d_lo": "m", "alpha_d_hi": "m", "alpha_points": "", "breakage_potential": "", "relative_breakage": "",
          "p_mean": "Pa", "p_volume_weighted": "Pa", "fabric_1": "", "fabric_2": "",
          "fabric_3": "", "fabric_deviator": "", "coordination_mean": "", "particles": "",
+         "coordination_mode": "", "contacts": "(particle-particle)", "normal_force_mean": "N",
+         "generation_max": "",
          "number": "", "number_percent": "%", "mass_percent": "%", "events": ""}
 
 
@@ -134,8 +136,9 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
     snaps, series = [], {k: [] for k in ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo",
                                          "alpha_d_hi", "alpha_points", "breakage_potential", "p_mean",
                                          "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
-                                         "fabric_deviator", "coordination_mean", "particles",
-                                         *(f"alpha_{f}" for f in FITS))}
+                                         "fabric_deviator", "coordination_mean", "coordination_mode",
+                                         "contacts", "normal_force_mean", "generation_max",
+                                         "particles", *(f"alpha_{f}" for f in FITS))}
     first = read_atom_dump(files[0][0])
     d0 = mass_diameter(first.mass, density)
     d_min0, d_max0 = float(d0.min()), float(d0.max())
@@ -166,6 +169,11 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
             series[f"fabric_{i + 1}"].append(fab["principal"][i])
         series["fabric_deviator"].append(fab["deviator"])
         series["coordination_mean"].append(float(z.mean()))
+        series["coordination_mode"].append(int(np.argmax(zpdf)) if len(zpdf) else 0)
+        pair = c.id2 >= 0
+        series["contacts"].append(int(pair.sum()))
+        series["normal_force_mean"].append(float(c.normal_force[pair].mean()) if pair.any() else np.nan)
+        series["generation_max"].append(int(p.generation.max()) if len(p) else 0)
         series["particles"].append(len(p))
         snaps.append(dict(
             particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.mass,
@@ -228,6 +236,10 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
             h5.attrs["d_min_initial"] = d_min0
             h5.attrs["d_max_initial"] = d_max0
             h5.attrs["events_total"] = ev["total"]
+            # the vertical stress at the first breakage (the onset of crushing) [Pa]
+            h5.attrs["onset_stress"] = (float(np.min(events["stress_vertical"]))
+                                        if events is not None and len(events["stress_vertical"])
+                                        else np.nan)
             h5.attrs["alpha_fit"] = alpha_fit
             h5.attrs["run_dir"] = str(run_dir)
     prog.done(f"{n} snapshots -> {out}")

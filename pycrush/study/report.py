@@ -21,6 +21,7 @@ from ..analysis.ensemble import curve_mean_se, difference, mean_se
 from ..analysis.report import HEADLINE_NAMES, _fmt, _table, headline
 from ..analysis.run import analyze_run, load_analysis
 from ..io.atomic import atomic_path
+from . import claims
 from .plan import StudyPlan
 
 SERIES = ("stress_vertical", "void_ratio", "relative_breakage", "alpha", "p_mean",
@@ -87,6 +88,9 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
                   "A difference is resolved when it exceeds twice its standard error "
                   "(sqrt(se_a² + se_b²)).", "",
                   _table(["difference"] + [HEADLINE_NAMES.get(k, k) for k in keys], rows), ""]
+    lines += generations_section(variants, ens, analyses)
+    if claims.applies(plan.keys):
+        lines += claims_section(plan, heads)
     if failed:
         lines += ["## Failed runs", "", _table(["run", "error"], [[n, e] for n, e in failed.items()]), ""]
     lines += ["## Every run", "",
@@ -100,6 +104,50 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
     path.write_text("\n".join(lines) + "\n")
     _write_h5(out / "study.h5", plan, heads, analyses, numeric)
     return path
+
+
+def _padded_mean(arrays) -> np.ndarray:
+    n = max(len(a) for a in arrays)
+    return np.mean([np.pad(np.asarray(a, float), (0, n - len(a))) for a in arrays], axis=0)
+
+
+def generations_section(variants, ens, analyses) -> list[str]:
+    """Per variant, the generation table at the end averaged over its seeds: mass %, number
+    of particles, and breakage events per generation of the particle that broke."""
+    rows = []
+    for v in variants:
+        names = ens[v]["names"]
+        if not names:
+            continue
+        mass = _padded_mean([analyses[n]["generations"]["mass_percent"] for n in names])
+        number = _padded_mean([analyses[n]["generations"]["number"] for n in names])
+        events = _padded_mean([analyses[n]["events_per_generation"]["events"] for n in names])
+        for g in range(max(len(mass), len(events))):
+            rows.append([v, g, mass[g] if g < len(mass) else 0.0, number[g] if g < len(number) else 0.0,
+                         events[g] if g < len(events) else 0.0])
+    if not rows:
+        return []
+    return ["## Generations at the end (means over the seeds)", "",
+            "Generation 0: never broken; 1: fragment of an original grain; and so on. Events: "
+            "breakages of particles of that generation.", "",
+            _table(["variant", "generation", "mass %", "particles", "events"], rows), ""]
+
+
+def claims_section(plan: StudyPlan, heads: dict) -> list[str]:
+    """The paper's claims on the fragment configurations, as a report section."""
+    by_n: dict[int, list[dict]] = {}
+    for run in plan.runs:
+        if run.name in heads:
+            by_n.setdefault(int(run.values[claims.KEY]), []).append(heads[run.name])
+    if len(by_n) < 2:
+        return []
+    order = sorted(by_n)
+    rows = claims.evaluate(by_n)
+    return ["## The paper's claims on the number of fragments", "",
+            "Each claim checked on the ensemble means (± standard error) of the configurations; "
+            "held / contradicted: the change from the fewest to the most fragments goes the "
+            "claimed / the other way by more than two standard errors (pycrush/study/claims.py).",
+            "", claims.claims_table(rows, order), ""]
 
 
 def _write_h5(path: Path, plan: StudyPlan, heads: dict, analyses: dict, numeric: list) -> None:

@@ -55,6 +55,15 @@ def test_report_gives_means_with_standard_errors_and_resolved_differences(tiny_s
     assert "## Headline numbers per variant" in md and "| configuration-4 | 2 |" in md
     assert " ± " in md and "## Differences between neighbouring variants" in md
     assert "configuration-45 − configuration-4" in md and "nan" not in md
+    # a study of the configurations checks the paper's claims, one verdict per claim
+    from pycrush.study.claims import CLAIMS
+    section = md.split("## The paper's claims on the number of fragments")[1].split("\n## ")[0]
+    for _, _, text in CLAIMS:
+        (line,) = [l for l in section.splitlines() if l.startswith(f"| {text} |")]
+        assert line.rstrip(" |").rsplit("| ", 1)[1] in (
+            "held", "contradicted", "not resolved", "not defined") or "generation" in line
+    generations = md.split("## Generations at the end")[1].split("\n## ")[0]
+    assert "| configuration-45 | 1 |" in generations
     with h5py.File(out / "report" / "study.h5") as h5:
         assert sorted(h5["runs/breakage.configuration"][()].tolist()) == [4, 4, 45, 45]
         assert sorted(h5["runs/seed"][()].tolist()) == [1, 1, 2, 2]

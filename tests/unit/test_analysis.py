@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from pycrush.analysis.breakage_index import breakage_potential, relative_breakage
-from pycrush.analysis.compression import yield_stress
+from pycrush.analysis.compression import compression_index, yield_stress
 from pycrush.analysis.distributions import coordination_numbers, coordination_pdf, force_pdf, rose
 from pycrush.analysis.fabric import fabric_of, fabric_tensor
 from pycrush.analysis.fractal import einav_gradation, fractal_dimension
@@ -72,6 +72,26 @@ def test_yield_stress_of_a_bilinear_curve():
     assert yield_stress(s, e, "max_curvature") == pytest.approx(py, rel=0.15)
     with pytest.raises(ValueError):
         yield_stress(s, e, "tangent")
+    # the compression index is the slope of the line after yield, not the mean slope
+    assert compression_index(s, e, py) == pytest.approx(0.3, rel=1e-6)
+    assert np.isnan(compression_index(s, e, 2e8))       # no point above p_y
+
+
+def test_claim_numbers_of_a_synthetic_run():
+    from pycrush.analysis.report import claim_numbers
+    s = np.array([1e5, 1e6, 2e6, 4e6, 8e6, 16e6])
+    e = np.array([0.80, 0.79, 0.78, 0.70, 0.62, 0.54])    # C_c = 0.08 / log10(2) after 2 MPa
+    a = dict(attrs=dict(p_y_bilinear=2.5e6, onset_stress=1.5e6),
+             series=dict(stress_vertical=s, void_ratio=e, p_mean=np.array([1, 2, 3, 4, 6, 8]) * 1e6,
+                         fabric_deviator=np.array([0.1, 0.2]), contacts=np.array([10, 30]),
+                         normal_force_mean=np.array([5.0, 2.0]), coordination_mean=np.array([4.0, 5.5]),
+                         coordination_mode=np.array([4, 6]), generation_max=np.array([0, 2])))
+    c = claim_numbers(a)
+    assert c["compression_index"] == pytest.approx(0.08 / np.log10(2))
+    assert c["p_mean_after_yield_MPa"] == pytest.approx(6.0)      # 4, 6, 8 MPa: above p_y
+    assert c["onset_stress_MPa"] == pytest.approx(1.5)
+    assert (c["anisotropy_final"], c["contacts_final"], c["normal_force_mean_N"],
+            c["coordination_peak"], c["generation_max"]) == (0.2, 30, 2.0, 6, 2)
 
 
 def test_fabric_isotropic_and_vertical():

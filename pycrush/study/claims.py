@@ -1,0 +1,105 @@
+"""The paper's claims about the number of fragments per breakage, checked on a study.
+
+Zhang et al. (2018) compare the four fragment configurations (4, 9, 21, 45 fragments) and
+state how the results change with more fragments per breakage (docs/method.md, section 5).
+For a study that varies ``breakage.configuration`` (and nothing else), each claim is checked
+on the ensemble means over the breakage seeds: the change from the fewest to the most
+fragments, d = m(45) - m(4) with se_d = sqrt(se_4^2 + se_45^2), is
+
+- **held** when it goes the claimed way and |d| > 2 se_d,
+- **contradicted** when it goes the other way and |d| > 2 se_d,
+- **not resolved** otherwise (the seeds scatter more than the configurations differ),
+
+and whether the means change monotonically through the four configurations is reported
+with it. With one seed per configuration no standard error exists: the verdict is then the
+sign alone, marked "(one seed)". The generation claim ("no particle beyond generation 3") is
+checked on every run.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..analysis.ensemble import mean_se
+
+# (headline key, claimed direction with more fragments, the claim in the paper's words)
+CLAIMS = (
+    ("alpha", "decreases", "the fractal dimension of the final gradation decreases"),
+    ("relative_breakage", "increases", "the relative breakage B_r increases"),
+    ("compression_index", "increases", "the compressibility (C_c after yield) increases"),
+    ("p_mean_after_yield_MPa", "decreases", "the average particle stress after yield decreases"),
+    ("events", "decreases", "the number of breakage events decreases"),
+    ("anisotropy_final", "decreases", "the anisotropy at the end (Phi_1 - Phi_3) is lower"),
+    ("contacts_final", "increases", "there are more contacts"),
+    ("normal_force_mean_N", "decreases", "the normal contact forces are smaller"),
+    ("coordination_peak", "shifts", "the peak of the coordination-number PDF shifts"),
+    ("generation_max", "at most 3", "no particle goes beyond generation 3"),
+)
+KEY = "breakage.configuration"
+
+
+def applies(keys: list[str]) -> bool:
+    """The claims compare fragment configurations with everything else equal."""
+    return list(keys) == [KEY]
+
+
+def _verdict(direction: str, d: float, se: float, one_seed: bool) -> str:
+    if not np.isfinite(d):
+        return "not defined"
+    sign = {"increases": 1, "decreases": -1, "shifts": 0}[direction]
+    if one_seed:
+        if sign == 0:
+            return ("held" if d != 0 else "not held") + " (one seed)"
+        return ("held" if np.sign(d) == sign else "contradicted") + " (one seed)"
+    if not (abs(d) > 2 * se):
+        return "not resolved"
+    if sign == 0:
+        return "held"
+    return "held" if np.sign(d) == sign else "contradicted"
+
+
+def evaluate(runs: dict[int, list[dict]]) -> list[dict]:
+    """``runs``: {fragments per breakage: [headline dict of each seed]}. One row per claim:
+    claim, key, direction, per-configuration (mean, se, n), change (d, se), monotonic,
+    verdict."""
+    order = sorted(runs)
+    rows = []
+    for key, direction, text in CLAIMS:
+        ens = {n: mean_se([h.get(key, np.nan) for h in runs[n]]) for n in order}
+        row = dict(claim=text, key=key, direction=direction, values=ens)
+        if direction == "at most 3":
+            highest = max((h.get(key, np.nan) for n in order for h in runs[n]), default=np.nan)
+            row.update(change=(np.nan, np.nan), monotonic="–",
+                       verdict="not defined" if not np.isfinite(highest) else
+                       ("held" if highest <= 3 else f"not held (generation {int(highest)} reached)"))
+            rows.append(row)
+            continue
+        a, b = ens[order[0]], ens[order[-1]]
+        d = b[0] - a[0]
+        se = float(np.hypot(a[1], b[1]))
+        means = np.array([ens[n][0] for n in order])
+        steps = np.sign(np.diff(means))
+        monotonic = ("–" if len(order) < 3 or not np.all(np.isfinite(means)) else
+                     "yes" if (np.all(steps > 0) or np.all(steps < 0)) else "no")
+        one_seed = min(ens[n][2] for n in order) < 2
+        row.update(change=(float(d), se), monotonic=monotonic,
+                   verdict=_verdict(direction, d, se, one_seed))
+        rows.append(row)
+    return rows
+
+
+def claims_table(rows: list[dict], fragments: list[int]) -> str:
+    """Markdown table of :func:`evaluate`'s rows."""
+    def pm(t):
+        m, se = t[0], t[1]
+        if not np.isfinite(m):
+            return "–"
+        return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g}"
+    head = (["claim (more fragments per breakage:)"] + [f"{n} fragments" for n in fragments] +
+            [f"change {fragments[0]} → {fragments[-1]}", "monotonic", "verdict"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        d, se = r["change"]
+        change = "–" if not np.isfinite(d) else (f"{d:+.3g} ± {se:.2g}" if np.isfinite(se) else f"{d:+.3g}")
+        lines.append("| " + " | ".join([r["claim"]] + [pm(r["values"][n]) for n in fragments] +
+                                       [change, r["monotonic"], r["verdict"]]) + " |")
+    return "\n".join(lines)
