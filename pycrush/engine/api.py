@@ -38,6 +38,7 @@ class Engine(Protocol):
     nprocs: int
     run_seconds: float        # wall time spent advancing the mechanics (benchmarks)
     run_calls: int
+    atom_steps: int           # sum of particles x steps over every run (throughput)
 
     # ---- lifecycle and input
     def close(self) -> None: ...

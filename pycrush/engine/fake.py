@@ -75,7 +75,7 @@ class FakeEngine:
         self._wall_geometry = {n: w for n, w in (walls or {}).items()}
         self._codes: dict[str, int] = {}
         self.inputs: list[str] = []
-        self.run_seconds, self.run_calls = 0.0, 0
+        self.run_seconds, self.run_calls, self.atom_steps = 0.0, 0, 0
         self._step, self._time, self._dt = 0, 0.0, 1e-7
         self._step_offset = 0
         self.a = self._empty()
@@ -140,6 +140,7 @@ class FakeEngine:
 
     def run(self, steps: int) -> None:
         a, dt = self.a, self._dt
+        self.atom_steps += len(a.id) * int(steps)
         for _ in range(int(steps)):
             if len(a.id):
                 a.velocity += 0.5 * dt * a.force / a.mass[:, None]

@@ -138,6 +138,7 @@ class LammpsEngine:
         self.step_offset = 0
         self.run_seconds = 0.0        # wall time inside LAMMPS 'run' (overhead benchmarks)
         self.run_calls = 0
+        self.atom_steps = 0
         self.threads = threads
         self._accelerate()
 
@@ -240,6 +241,7 @@ class LammpsEngine:
         (with 'pre no' a grown sphere's new contacts produced no force)."""
         if steps <= 0:
             return
+        self.atom_steps += self.natoms * int(steps)
         t0 = time.perf_counter()
         self.command(f"run {int(steps)} pre {'yes' if self._dirty else 'no'} post no")
         self.run_seconds += time.perf_counter() - t0

@@ -223,10 +223,12 @@ class Driver:
                 self.set_timestep(rem / (loading.rate * n_steps))
                 wanted = [w for w in (h.steps_wanted(ctx) for h in self.hooks) if w is not None]
                 steps = min(min(wanted) if wanted else loading.chunk_steps, n_steps)
-                self.atom_steps += engine.natoms * steps
+                before = engine.atom_steps
                 engine.run(steps)
                 for h in self.hooks:
                     h.after_chunk(ctx, steps)
+                # what the hooks ran too (the held expansion stops the loading and runs)
+                self.atom_steps += engine.atom_steps - before
                 since_progress += steps
                 if since_progress >= loading.chunk_steps:
                     since_progress = 0

@@ -23,8 +23,7 @@ def _grain_cfg(**breakage):
                                "snapshot_interval_mm": 0.2},
                   breakage={"enabled": True, "configuration": 4, "check_interval_s": 3.2e-6,
                             "ramp_duration_s": 1.28e-4, "ramp_update_interval_s": 6.4e-6,
-                            "comminution_limit": 0.1,
-                            **breakage})
+                            "comminution_limit": 0.1, **{"expansion": "concurrent", **breakage}})
 
 
 def _run_grain(tmp_path, **breakage):
@@ -221,6 +220,7 @@ class Trace(Hook):
 
     def after_chunk(self, ctx, steps):
         self.rows.append((ctx.time, ctx.loading_state()["displacement"]))
+        self.engine = ctx.engine
 
 
 def test_quasi_static_expansion_holds_the_walls_while_fragments_grow(tmp_path):
@@ -245,6 +245,8 @@ def test_quasi_static_expansion_holds_the_walls_while_fragments_grow(tmp_path):
     assert np.sum(lost > 1e-12) == len(held)          # only the holds stopped the plates
     assert read_table(tmp_path / "results.h5", "compression")["displacement"][-1] == pytest.approx(0.8e-3)
     assert not d.hook("breakage").growing
+    # the throughput counts the steps of the holds too (they are run by the hook)
+    assert d.atom_steps == trace.engine.atom_steps > 0
 
 
 def test_ignored_sibling_contacts_are_the_same_parents_fragments():
