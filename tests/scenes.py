@@ -116,6 +116,22 @@ def hex_layer(r: float, z: float | None = None):
     return np.column_stack([x, y, np.full(7, r if z is None else z)]), np.full(7, r)
 
 
+HEX_R = 1.5e-3
+
+
+def hex_config(**breakage):
+    """The hexagonal layer of 3 mm grains (hex_layer(HEX_R)) in a cylinder of radius 3 r,
+    crushed by 0.6 mm with 4-fragment breakage (d_limit = 1.12 mm stops generation 3);
+    the concurrent expansion unless ``expansion`` says otherwise (its tests are about the
+    ramp)."""
+    return config(specimen={"cylinder_diameter_mm": 6 * HEX_R * 1e3 - 0.01,
+                            "particle_diameter_min_mm": 2.2, "particle_diameter_max_mm": 2.2},
+                  compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.6,
+                               "snapshot_interval_mm": 0.2},
+                  breakage={"enabled": True, "configuration": 4, "check_interval_s": 1.9e-5,
+                            "comminution_limit": 0.51, **{"expansion": "concurrent", **breakage}})
+
+
 class Sabotage:
     """A hook that, after the first chunk, pushes the outermost grain beyond the side wall
     and sends it outwards ("escape"), gives it a NaN velocity ("nan"), or kicks it sideways

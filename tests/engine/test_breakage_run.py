@@ -12,19 +12,10 @@ import pytest
 
 from pycrush.io.dumps import read_atom_dump
 from pycrush.io.store import read_attrs, read_table
-from scenes import config, hex_layer, jitter, placed_driver
+from scenes import HEX_R as R
+from scenes import hex_config, hex_layer, jitter, placed_driver
 
-R = 1.5e-3
 PERTURBED = [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
-
-
-def hex_config(**breakage):
-    return config(specimen={"cylinder_diameter_mm": 6 * R * 1e3 - 0.01,
-                            "particle_diameter_min_mm": 2.2, "particle_diameter_max_mm": 2.2},
-                  compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.6,
-                               "snapshot_interval_mm": 0.2},
-                  breakage={"enabled": True, "configuration": 4, "check_interval_s": 1.9e-5,
-                            "comminution_limit": 0.51, **breakage})
 
 
 @pytest.fixture(scope="module", params=PERTURBED, ids=lambda s: f"jitter{s}")
@@ -155,8 +146,7 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path):
     script.write_text(
         "import sys\nsys.path.insert(0, %r)\nsys.path.insert(0, %r)\n" % (
             str(Path(__file__).parent.parent), str(Path(__file__).parent)) +
-        "from test_breakage_run import R, hex_config\n"
-        "from scenes import hex_layer, placed_driver\n"
+        "from scenes import HEX_R as R, hex_config, hex_layer, placed_driver\n"
         "from pycrush.engine.lammps import mpi_world\n"
         "cfg = hex_config(verify_decisions=True)\n"
         "d = placed_driver(cfg, sys.argv[1], *hex_layer(R), engine='lammps')\n"

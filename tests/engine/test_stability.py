@@ -47,7 +47,8 @@ def _assert_inside(run_dir, cfg):
 def _placed(**breakage):
     return config(compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.5,
                                "snapshot_interval_mm": 0.25},
-                  breakage={"enabled": True, "configuration": 45, "check_interval_s": 4.8e-6, **breakage})
+                  breakage={"enabled": True, "configuration": 45, "check_interval_s": 4.8e-6,
+                            "expansion": "concurrent", **breakage})
 
 
 def test_grains_touching_a_plate_and_the_side_wall_break_inside(tmp_path, jitter_seed):
@@ -85,7 +86,8 @@ def test_adaptive_time_step_keeps_small_fragments_stable(tmp_path):
                                   "snapshot_interval_mm": 0.3},
                      numerics={"timestep_safety": 0.5},
                      breakage={"enabled": True, "configuration": 45, "check_interval_s": 4.8e-6,
-                               "adaptive_timestep": adaptive, "comminution_limit": 0.1})
+                               "adaptive_timestep": adaptive, "comminution_limit": 0.1,
+                               "expansion": "concurrent"})
         out = tmp_path / f"adaptive_{adaptive}"
         out.mkdir()
         d = placed_driver(cfg, out, [[0, 0, R]], [R], engine="lammps")
@@ -135,7 +137,8 @@ def test_a_too_short_ramp_is_warned_about(tmp_path, capfd, jitter_seed):
                               "snapshot_interval_mm": 0.2},
                  specimen={"particle_diameter_min_mm": 2.0},
                  breakage={"enabled": True, "configuration": 4, "check_interval_s": 1.9e-5,
-                           "ramp_duration_s": 1.9e-5, "comminution_limit": 0.25})
+                           "ramp_duration_s": 1.9e-5, "comminution_limit": 0.25,
+                           "expansion": "concurrent"})
     d = placed_driver(cfg, tmp_path, *jitter(*square_layer(3, R), jitter_seed), engine="lammps")
     try:
         d.run()
