@@ -3,39 +3,64 @@
     .venv/bin/python benchmarks/convergence.py [CONFIG] [--seeds 3] [--jobs 2] [--out DIR]
 
 From the default configuration, one variant per parameter and factor: the fragment ramp
-duration, the breakage check interval and the time-step safety factor (and, with the
-quasi-static expansion, its relaxation tolerance) each x 0.5 and x 2. Every variant is an
+duration (with the quasi-static expansion: its growth increments, its relaxation
+tolerance and its relaxation time limit instead), the breakage check interval and the time-step safety factor, each x 0.5
+and x 2. Every variant is an
 ensemble over breakage seeds on the same prepared specimen. For B_r, alpha, the number of
-events, p_y and the e-log sigma curve (its largest difference at any snapshot) the table
+events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, its largest
+difference at any snapshot) the table
 gives the change of the ensemble mean against the default and its standard error; a
 parameter is converged when every change is within two standard errors.
-Writes convergence.json and, with --doc, docs/convergence-table.md and docs/convergence.png.
+Writes convergence.json and, with --doc NAME, docs/convergence-<NAME>.md (the table, with date
+and machine) and docs/convergence-<NAME>.png (mean e-log sigma and B_r curves of every variant).
 """
 from __future__ import annotations
 
 import argparse
 import datetime
 import json
+import os
 import platform
 import tempfile
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from ensemble import curve_difference, difference, fmt, run_variants, summarize
+from ensemble import load_base, curve_difference, difference, fmt, run_variants, summarize
 
 KEYS = ("B_r", "alpha", "events", "p_y_MPa")
 
 
+def expansion_of(base: dict) -> str:
+    from pycrush.config import SECTIONS
+    default = SECTIONS["breakage"].__dataclass_fields__["expansion"].default
+    return base.get("breakage", {}).get("expansion", default)
+
+
+def lammps_version() -> str:
+    from importlib.metadata import version
+    try:
+        return version("lammps")
+    except Exception:                      # noqa: BLE001 - only a label
+        return "?"
+
+
 def variants_for(base: dict) -> dict:
+    """The default, and each numerical parameter x 0.5 and x 2: the ramp (concurrent) or the
+    growth increments and the relaxation tolerance (quasi-static), the check interval, the
+    time-step safety factor."""
+    quasi_static = expansion_of(base) == "quasi_static"
     v = {"default": {}}
     for factor, tag in ((0.5, "half"), (2.0, "double")):
-        v[f"ramp_{tag}"] = {"breakage": {"ramp_duration_s": f"x{factor}"}}
+        if quasi_static:
+            v[f"increments_{tag}"] = {"breakage": {"expansion_increments": f"x{factor}"}}
+            v[f"relax_{tag}"] = {"breakage": {"relax_tolerance": f"x{factor}"}}
+            # most holds end on the time limit, not the tolerance: vary both
+            v[f"relax_max_{tag}"] = {"breakage": {"relax_max_s": f"x{factor}"}}
+        else:
+            v[f"ramp_{tag}"] = {"breakage": {"ramp_duration_s": f"x{factor}"}}
         v[f"check_{tag}"] = {"breakage": {"check_interval_s": f"x{factor}"}}
         v[f"timestep_{tag}"] = {"numerics": {"timestep_safety": f"x{factor}"}}
-        if base.get("breakage", {}).get("expansion", "") == "quasi_static":
-            v[f"relax_{tag}"] = {"breakage": {"relax_tolerance": f"x{factor}"}}
     return v
 
 
@@ -43,25 +68,34 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", nargs="?", default="inputs/small.toml")
     p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--configuration", type=int, default=None,
+                   help="fragments per breakage (a study file: its first value otherwise)")
+    p.add_argument("--expansion", choices=("concurrent", "quasi_static"), default=None,
+                   help="[breakage].expansion of the default (else the file's)")
+    p.add_argument("--reference-seeds", type=int, default=None,
+                   help="seeds of the default (the reference; default: --seeds)")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default=None)
     p.add_argument("--only", nargs="*", help="run only these variants")
-    p.add_argument("--doc", action="store_true", help="write docs/convergence-table.md and .png")
+    p.add_argument("--doc", metavar="NAME", help="write docs/convergence-<NAME>.md and .png")
     args = p.parse_args(argv)
-    base = tomllib.loads(Path(args.config).read_text())
+    base = load_base(args.config, args.configuration, getattr(args, "expansion", None))
     base.setdefault("breakage", {})["enabled"] = True
     variants = variants_for(base)
     if args.only:
         variants = {k: v for k, v in variants.items() if k in args.only or k == "default"}
     work = Path(args.out or tempfile.mkdtemp(prefix="pycrush-convergence-"))
-    results = run_variants(base, variants, args.seeds, work, args.jobs)
+    seeds = {name: args.seeds for name in variants}
+    seeds["default"] = args.reference_seeds or args.seeds
+    results = run_variants(base, variants, seeds, work, args.jobs)
     ref = summarize(results, "default")
     header = (f"Convergence of {args.config}: ensembles of {args.seeds} breakage seeds on one "
-              f"specimen, measured {datetime.date.today()} on {platform.node()} "
-              f"({platform.machine()}, 2 cores). Change of the ensemble mean against the "
+              f"specimen (the default: {seeds['default']}), measured {datetime.date.today()} on {platform.node()} "
+              f"({platform.machine()}, {os.cpu_count()} cores), lammps {lammps_version()}, "
+              f"expansion = {expansion_of(base)}. Change of the ensemble mean against the "
               f"default, ± its standard error; * marks a change beyond two standard errors.")
     lines = [header, "", "| variant | runs | " + " | ".join(f"Δ {k}" for k in KEYS) +
-             " | max Δe (curve) | wall time [s] |", "|---|---|" + "---|" * (len(KEYS) + 2)]
+             " | max Δlog10 σ_v at same e | wall time [s] |", "|---|---|" + "---|" * (len(KEYS) + 2)]
     lines.append(f"| default (absolute) | {ref['runs']} | " +
                  " | ".join(fmt(*ref[k]) for k in KEYS) + " | – | " + fmt(*ref["wall_time"]) + " |")
     out = {}
@@ -77,7 +111,7 @@ def main(argv=None) -> int:
             flag = "*" if np.isfinite(se) and abs(d) > 2 * se else ""
             cells.append(fmt(d, se) + flag)
         d, se = curve_difference(ref, s)
-        out[name]["e_curve"] = (d, se)
+        out[name]["log_stress_curve"] = (d, se)
         cells.append(fmt(d, se) + ("*" if np.isfinite(se) and abs(d) > 2 * se else ""))
         lines.append(f"| {name} | {s['runs']} | " + " | ".join(cells) + " | " + fmt(*s["wall_time"]) + " |")
     text = "\n".join(lines)
@@ -85,29 +119,50 @@ def main(argv=None) -> int:
     (work / "convergence.json").write_text(json.dumps(dict(config=args.config, seeds=args.seeds,
                                                            differences=out), indent=1, default=float))
     if args.doc:
-        Path("docs/convergence-table.md").write_text(text + "\n")
-        plot(results, variants, Path("docs/convergence.png"))
+        Path(f"docs/convergence-{args.doc}.md").write_text(text + "\n")
+        plot(results, variants, Path(f"docs/convergence-{args.doc}.png"), base)
     return 0
 
 
-def plot(results, variants, path: Path) -> None:
+def plot(results, variants, path: Path, base: dict) -> None:
+    """Left: each variant's change of the ensemble mean of B_r, alpha and events, in % of the
+    default, with +- 2 standard errors. Right: the mean vertical stress against the plates'
+    displacement (the e-log sigma curve at the same e) of every variant."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    from pycrush.plotting.study import _log_ticks
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.4))
+    ref = summarize(results, "default")
+    others = [n for n in variants if n != "default"]
+    keys = (("B_r", "B_r"), ("alpha", "alpha"), ("events", "events"))
+    width = 0.8 / len(keys)
+    for j, (key, label) in enumerate(keys):
+        d = [difference(ref, summarize(results, n), key) for n in others]
+        m = np.array([100 * x[0] / ref[key][0] for x in d])
+        e = np.array([200 * x[1] / ref[key][0] for x in d])
+        ax0.errorbar(np.arange(len(others)) + (j - 1) * width, m, yerr=e, fmt="o", capsize=3,
+                     label=label)
+    ax0.axhline(0, color="k", lw=0.8)
+    ax0.set_xticks(np.arange(len(others)), others, rotation=30, ha="right", fontsize=8)
+    ax0.set_ylabel("change of the ensemble mean [% of the default]\n(bars: ± 2 standard errors)")
+    ax0.legend(fontsize=8)
+    interval = base.get("compression", {}).get("snapshot_interval_mm", 0.375)
+    lo, hi = np.inf, 0.0
     for name in variants:
         rows = [r for (n, _), r in results.items() if n == name and "failed" not in r]
         if not rows:
             continue
         s = np.mean([r["stress_curve"] for r in rows], axis=0)
-        e = np.mean([r["e_curve"] for r in rows], axis=0)
-        b = np.mean([r["B_r_curve"] for r in rows], axis=0)
-        style = dict(lw=2.2, color="k") if name == "default" else dict(lw=1)
-        axes[0].semilogx(s[1:], e[1:], label=name, **style)
-        axes[1].semilogx(s[1:], b[1:], label=name, **style)
-    axes[0].set_xlabel("vertical stress [MPa]"); axes[0].set_ylabel("void ratio e (mean)")
-    axes[1].set_xlabel("vertical stress [MPa]"); axes[1].set_ylabel("B_r (mean)")
-    axes[1].legend(fontsize=7)
+        x = interval * np.arange(len(s))
+        style = dict(lw=2.4, color="k") if name == "default" else dict(lw=1)
+        ax1.semilogy(x, s, label=name, **style)
+        lo, hi = min(lo, s[s > 0].min()), max(hi, s.max())
+    _log_ticks(ax1.yaxis, lo, hi)
+    ax1.set_xlabel("plates' displacement [mm]")
+    ax1.set_ylabel("vertical stress [MPa] (ensemble mean)")
+    ax1.legend(fontsize=7)
+    fig.suptitle(f"{expansion_of(base)} expansion: halved and doubled numerical parameters", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 

@@ -23,6 +23,23 @@ METRICS = ("events", "rebreaks", "age_median", "sibling_share", "B_r", "alpha", 
            "e_start", "e_final", "particles", "wall_time")
 
 
+def load_base(path: str, configuration: int | None = None, expansion: str | None = None) -> dict:
+    """A run configuration as a dict; a study file's [study] table is dropped (breakage on,
+    as a study turns it on), ``configuration`` / ``expansion`` set [breakage] keys."""
+    base = tomllib.loads(Path(path).read_text())
+    study = base.pop("study", None)
+    b = base.setdefault("breakage", {})
+    if study is not None:
+        b.setdefault("enabled", True)
+        if configuration is None and "breakage.configuration" in study.get("vary", {}):
+            configuration = study["vary"]["breakage.configuration"][0]
+    if configuration is not None:
+        b["configuration"] = configuration
+    if expansion is not None:
+        b["expansion"] = expansion
+    return base
+
+
 def merged(base: dict, changes: dict) -> dict:
     """``base`` with ``changes`` ({section: {key: value}}) applied; a value "xF" multiplies
     the base's value by F."""
@@ -34,6 +51,8 @@ def merged(base: dict, changes: dict) -> dict:
                 from pycrush.config import SECTIONS
                 default = SECTIONS[section].__dataclass_fields__[k].default
                 v = float(v[1:]) * sec.get(k, default)
+                if isinstance(default, int) and not isinstance(default, bool):
+                    v = max(1, int(round(v)))
             sec[k] = v
     return out
 
@@ -106,13 +125,15 @@ def run_one(toml: Path, out: Path, specimen: Path) -> dict:
 
 def run_variants(base: dict, variants: dict, seeds: int, work: Path, jobs: int = 2,
                  say=print) -> dict:
-    """{(variant, seed): metrics}; finished runs found in ``work`` (a result.json) are reused."""
+    """{(variant, seed): metrics}; finished runs found in ``work`` (a benchmark.json) are
+    reused. ``seeds``: per variant, or {variant: seeds}."""
     import tomli_w
     work.mkdir(parents=True, exist_ok=True)
     specimen = prepare_specimen(base, work)
     tasks = []
     for name, changes in variants.items():
-        for seed in range(1, seeds + 1):
+        n_seeds = seeds.get(name, max(seeds.values())) if isinstance(seeds, dict) else seeds
+        for seed in range(1, n_seeds + 1):
             out = work / f"{name}_{seed}"
             done = out / "benchmark.json"
             if done.is_file():
@@ -152,11 +173,14 @@ def mean_se(values) -> tuple[float, float]:
 def summarize(results: dict, name: str, keys=METRICS) -> dict:
     rows = [r for (n, _), r in results.items() if n == name and "failed" not in r]
     out = {k: mean_se([r[k] for r in rows]) for k in keys}
-    curves = [np.array(r["e_curve"]) for r in rows]
+    # the e-log sigma curve: the plates' displacement fixes e at every snapshot (mass is
+    # conserved), so two curves differ in the stress reached at the same e: compare
+    # log10(sigma_v) snapshot by snapshot (the consolidation point left out)
+    curves = [np.log10(np.array(r["stress_curve"][1:])) for r in rows]
     if curves and len({len(c) for c in curves}) == 1:
         c = np.array(curves)
-        out["e_curve"] = (c.mean(axis=0), c.std(axis=0, ddof=1) / len(c) ** 0.5 if len(c) > 1
-                          else np.full(c.shape[1], np.nan))
+        out["log_stress_curve"] = (c.mean(axis=0), c.std(axis=0, ddof=1) / len(c) ** 0.5
+                                   if len(c) > 1 else np.full(c.shape[1], np.nan))
     out["runs"] = len(rows)
     out["failed"] = [r["failed"] for (n, _), r in results.items() if n == name and "failed" in r]
     return out
@@ -169,12 +193,13 @@ def difference(a: dict, b: dict, key: str) -> tuple[float, float]:
 
 
 def curve_difference(a: dict, b: dict) -> tuple[float, float]:
-    """The largest |difference| of the mean e-log sigma curves (same snapshots) and the
-    standard error at that snapshot."""
-    if "e_curve" not in a or "e_curve" not in b or len(a["e_curve"][0]) != len(b["e_curve"][0]):
+    """The largest |difference| of the mean e-log sigma curves, as log10 of the stress at the
+    same void ratio (same snapshot), and the standard error at that snapshot."""
+    key = "log_stress_curve"
+    if key not in a or key not in b or len(a[key][0]) != len(b[key][0]):
         return np.nan, np.nan
-    d = b["e_curve"][0] - a["e_curve"][0]
-    se = np.hypot(a["e_curve"][1], b["e_curve"][1])
+    d = b[key][0] - a[key][0]
+    se = np.hypot(a[key][1], b[key][1])
     k = int(np.nanargmax(np.abs(d)))
     return float(d[k]), float(se[k])
 

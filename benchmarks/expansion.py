@@ -16,10 +16,9 @@ import datetime
 import json
 import platform
 import tempfile
-import tomllib
 from pathlib import Path
 
-from ensemble import METRICS, fmt, run_variants, summarize
+from ensemble import load_base, METRICS, fmt, run_variants, summarize
 
 VARIANTS = {
     "concurrent": {},
@@ -33,11 +32,13 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", nargs="?", default="inputs/small.toml")
     p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--configuration", type=int, default=None,
+                   help="fragments per breakage (a study file: its first value otherwise)")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default=None)
     p.add_argument("--variants", nargs="*", default=list(VARIANTS))
     args = p.parse_args(argv)
-    base = tomllib.loads(Path(args.config).read_text())
+    base = load_base(args.config, args.configuration, getattr(args, "expansion", None))
     base.setdefault("breakage", {})["enabled"] = True
     work = Path(args.out or tempfile.mkdtemp(prefix="pycrush-expansion-"))
     results = run_variants(base, {n: VARIANTS[n] for n in args.variants}, args.seeds, work, args.jobs)
