@@ -6,10 +6,16 @@ n = 1). A difference between two variants, d = m_b - m_a, has se_d = sqrt(se_a^2
 (independent ensembles); it is *resolved* when |d| > 2 se_d (about 95 % for normal errors).
 Curves (one value per snapshot, snapshots at the same displacement in every run) are
 averaged snapshot by snapshot.
+
+Values that agree to round-off (a void ratio every run starts from, summed in another order)
+are equal: a spread or a difference below ROUND_OFF x the magnitude counts as zero, so that
+it is never reported as a resolved difference.
 """
 from __future__ import annotations
 
 import numpy as np
+
+ROUND_OFF = 1e-12      # relative: far above float64 sums of a few thousand terms (~1e-13)
 
 
 def mean_se(values) -> tuple[float, float, int]:
@@ -19,12 +25,19 @@ def mean_se(values) -> tuple[float, float, int]:
     n = len(v)
     if n == 0:
         return np.nan, np.nan, 0
-    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan, n
+    if n == 1:
+        return float(v[0]), np.nan, 1
+    m, s = float(v.mean()), float(v.std(ddof=1))
+    if s <= ROUND_OFF * np.abs(v).max():
+        s = 0.0
+    return m, s / np.sqrt(n), n
 
 
 def difference(a: tuple, b: tuple) -> tuple[float, float, bool]:
     """(b - a, its standard error, resolved) for two (mean, se, n) tuples."""
     d = b[0] - a[0]
+    if abs(d) <= ROUND_OFF * max(abs(a[0]), abs(b[0])):
+        d = 0.0
     se = float(np.hypot(a[1], b[1]))
     return float(d), se, bool(np.isfinite(se) and abs(d) > 2 * se)
 

@@ -207,3 +207,18 @@ def test_mass_diameter_is_the_size_of_the_mass():
     from pycrush.analysis.run import mass_diameter
     # a 2 mm sphere of 2650 kg/m3: m = 2650 x pi/6 x (2e-3)^3 = 1.1100e-5 kg
     assert mass_diameter(1.1100294e-5, 2650.0) == pytest.approx(2e-3, rel=1e-6)
+
+
+def test_ensemble_mean_and_se_match_the_textbook_and_round_off_is_no_difference():
+    from pycrush.analysis.ensemble import difference, mean_se
+    m, se, n = mean_se([1.0, 2.0, 4.0, None, float("nan")])
+    assert n == 3 and m == pytest.approx(7 / 3)
+    assert se == pytest.approx(np.std([1, 2, 4], ddof=1) / np.sqrt(3))
+    d, se_d, resolved = difference((1.0, 0.1, 3), (1.5, 0.1, 3))
+    assert d == pytest.approx(0.5) and se_d == pytest.approx(np.hypot(0.1, 0.1)) and resolved
+    # the same void ratio from every run, summed in another order: equal, not "resolved"
+    e = 0.8481
+    a = mean_se([e, e + 1.1e-16, e])
+    b = mean_se([e + 2.2e-16, e, e])
+    assert a[1] == 0.0 and b[1] == 0.0
+    assert difference(a, b) == (0.0, 0.0, False)
