@@ -7,8 +7,9 @@ duration (with the quasi-static expansion: its growth increments, its relaxation
 tolerance and its relaxation time limit instead), the breakage check interval and the time-step safety factor, each x 0.5
 and x 2. Every variant is an
 ensemble over breakage seeds on the same prepared specimen. For B_r, alpha, the number of
-events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, its largest
-difference at any snapshot) the table
+events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, averaged over
+the loading snapshots per run; the largest difference at one snapshot is shown too, but being
+the largest of many it is not starred) the table
 gives the change of the ensemble mean against the default and its standard error; a
 parameter is converged when every change is within two standard errors.
 Writes convergence.json and, with --doc NAME, docs/convergence-<NAME>.md (the table, with date
@@ -95,9 +96,11 @@ def main(argv=None) -> int:
               f"expansion = {expansion_of(base)}. Change of the ensemble mean against the "
               f"default, ± its standard error; * marks a change beyond two standard errors.")
     lines = [header, "", "| variant | runs | " + " | ".join(f"Δ {k}" for k in KEYS) +
-             " | max Δlog10 σ_v at same e | wall time [s] |", "|---|---|" + "---|" * (len(KEYS) + 2)]
+             " | Δ mean log10 σ_v at same e | largest Δlog10 σ_v at one snapshot | wall time [s] |",
+             "|---|---|" + "---|" * (len(KEYS) + 3)]
     lines.append(f"| default (absolute) | {ref['runs']} | " +
-                 " | ".join(fmt(*ref[k]) for k in KEYS) + " | – | " + fmt(*ref["wall_time"]) + " |")
+                 " | ".join(fmt(*ref[k]) for k in KEYS) + " | " + fmt(*ref["log_stress_mean"][:2]) +
+                 " | – | " + fmt(*ref["wall_time"]) + " |")
     out = {}
     for name in variants:
         if name == "default":
@@ -110,9 +113,12 @@ def main(argv=None) -> int:
             out[name][k] = (d, se)
             flag = "*" if np.isfinite(se) and abs(d) > 2 * se else ""
             cells.append(fmt(d, se) + flag)
-        d, se = curve_difference(ref, s)
-        out[name]["log_stress_curve"] = (d, se)
+        d, se = difference(ref, s, "log_stress_mean")
+        out[name]["log_stress_mean"] = (d, se)
         cells.append(fmt(d, se) + ("*" if np.isfinite(se) and abs(d) > 2 * se else ""))
+        d, se = curve_difference(ref, s)
+        out[name]["log_stress_curve_largest"] = (d, se)
+        cells.append(fmt(d, se))
         lines.append(f"| {name} | {s['runs']} | " + " | ".join(cells) + " | " + fmt(*s["wall_time"]) + " |")
     text = "\n".join(lines)
     print(text)

@@ -181,6 +181,10 @@ def summarize(results: dict, name: str, keys=METRICS) -> dict:
         c = np.array(curves)
         out["log_stress_curve"] = (c.mean(axis=0), c.std(axis=0, ddof=1) / len(c) ** 0.5
                                    if len(c) > 1 else np.full(c.shape[1], np.nan))
+        # one number per run for the whole curve, so that its difference has an honest
+        # standard error (the largest difference over ten snapshots is picked from noise and
+        # exceeds two of its standard errors far more often than 5 % of the time)
+        out["log_stress_mean"] = mean_se(c.mean(axis=1))
     out["runs"] = len(rows)
     out["failed"] = [r["failed"] for (n, _), r in results.items() if n == name and "failed" in r]
     return out
@@ -194,7 +198,8 @@ def difference(a: dict, b: dict, key: str) -> tuple[float, float]:
 
 def curve_difference(a: dict, b: dict) -> tuple[float, float]:
     """The largest |difference| of the mean e-log sigma curves, as log10 of the stress at the
-    same void ratio (same snapshot), and the standard error at that snapshot."""
+    same void ratio (same snapshot), and the standard error at that snapshot: descriptive
+    only, being the largest of many (use ``log_stress_mean`` to decide)."""
     key = "log_stress_curve"
     if key not in a or key not in b or len(a[key][0]) != len(b[key][0]):
         return np.nan, np.nan

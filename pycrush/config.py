@@ -181,11 +181,17 @@ class BreakageSection:
     ramp_update_interval_s: float = _spec(8e-6, lo=0.0, lo_open=True,
                                           doc="simulated time between radius updates of growing "
                                               "fragments [s]")
-    expansion: str = _spec("concurrent", choices=("concurrent", "quasi_static"),
-                           doc="concurrent: fragments grow while the loading goes on; quasi_static: "
-                               "the walls are held while a batch grows, then relaxation cycles run "
-                               "until the unbalanced-force ratio of the fragments and their "
-                               "neighbours is below relax_tolerance (docs/breakage.md)")
+    # quasi_static by default: it is the paper's sentence (fragments do not break while the
+    # internal cycle removes their internal stress) and its results stay within the ensemble
+    # scatter when its own parameters are halved or doubled; the concurrent ramp's results move
+    # with the ramp duration and have no limit (docs/convergence-*.md).
+    expansion: str = _spec("quasi_static", choices=("concurrent", "quasi_static"),
+                           doc="quasi_static: the walls are held while a batch grows in "
+                               "increments, each followed by relaxation cycles until the "
+                               "unbalanced-force ratio of the fragments and their neighbours is "
+                               "below relax_tolerance (the paper's internal cycle); concurrent: "
+                               "fragments grow over ramp_duration_s while the loading goes on "
+                               "(about 13x faster, not converged in the ramp; docs/breakage.md)")
     sibling_contacts: str = _spec("count", choices=("count", "ignore"),
                                   doc="count: a contact with a fragment of the same parent counts in "
                                       "F_max like any other; ignore: it does not (the overlap the "
@@ -424,10 +430,11 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # the same simulated time per step count the measurement used), the faster law. Measured on
     # the small sample (10 seeds against 9, docs/speed-and-accuracy.md): 10.5x faster, alpha
     # and the number of events within 1 %, B_r +7 % (+-3 %), the early curve softer.
+    # It was measured with the concurrent expansion and keeps it (13x cheaper than the held one).
     "fast": {
         "numerics": {"contact_law": "hertz/history", "timestep_safety": 0.5,
                      "density_scaling": 14.4},
-        "breakage": {"ramp_duration_s": 3.2e-3 * 420 / 4000},
+        "breakage": {"ramp_duration_s": 3.2e-3 * 420 / 4000, "expansion": "concurrent"},
     },
 }
 

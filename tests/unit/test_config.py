@@ -159,3 +159,12 @@ def test_consolidation_mode_and_expansion_choices():
         config_from_dict({"consolidation": {"mode": "triaxial"}})
     with pytest.raises(ConfigError, match=r"\[breakage\]\.expansion = 'instant': must be one of"):
         config_from_dict({"breakage": {"expansion": "instant"}})
+
+
+def test_default_expansion_is_the_papers_held_one_and_fast_keeps_the_concurrent_ramp():
+    # the held (quasi-static) expansion is the converged, paper-faithful default
+    # (docs/convergence-quasi_static.md); the fast preset was measured with the concurrent ramp
+    assert config_from_dict({}).breakage.expansion == "quasi_static"
+    assert config_from_dict({"run": {"preset": "fast"}}).breakage.expansion == "concurrent"
+    assert config_from_dict({"run": {"preset": "fast"},
+                             "breakage": {"expansion": "quasi_static"}}).breakage.expansion == "quasi_static"
