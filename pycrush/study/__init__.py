@@ -82,6 +82,8 @@ def run_study(study_file: str | Path, executor: str | None = None, jobs: int | N
                               f"--overwrite to start again")
     if overwrite and not resume and study_dir.exists():
         shutil.rmtree(study_dir)
+    if resume:
+        _refuse_changed_runs(plan, study_dir)
     for sub in ("logs", "specimens", "runs"):
         (study_dir / sub).mkdir(parents=True, exist_ok=True)
     say = (lambda *a: None) if quiet else (lambda msg: print(msg, flush=True))
@@ -103,6 +105,18 @@ def run_study(study_file: str | Path, executor: str | None = None, jobs: int | N
         say(f"study: report in {report}")
     return dict(study_dir=str(study_dir), finished=finished, failed=failed, report=str(report),
                 wall_time=time.monotonic() - t0, executor=executor)
+
+
+def _refuse_changed_runs(plan: StudyPlan, study_dir: Path) -> None:
+    """--resume reuses what a run folder holds: refuse, before anything runs, when a run of the
+    plan was made with another configuration (the study file changed since), instead of
+    silently reporting the old run under the new file's name. Adding variants or seeds is
+    fine: their folders do not exist yet."""
+    for run in plan.runs:
+        saved = study_dir / "runs" / run.variant / f"seed-{run.seed}" / "config.toml"
+        if saved.is_file() and saved.read_text() != to_toml(run.cfg):
+            raise ConfigError(f"--resume: {saved.parent} was run with another configuration than "
+                              f"the study file gives it now; use a new --output or --overwrite")
 
 
 def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0) -> dict:

@@ -157,3 +157,14 @@ def test_a_missing_scheduler_library_names_the_extra(tmp_path, monkeypatch):
     monkeypatch.setattr(importlib, "import_module", lambda name, *a: no_dask(name))
     with pytest.raises(study_mod.ExecutorError, match=r"needs the Python package 'distributed': pip install -e '\.\[cluster\]'"):
         study_mod.executors.make_executor("dask", tmp_path)
+
+
+def test_resume_refuses_runs_made_with_another_configuration(tiny_study, tmp_path):
+    out, _ = tiny_study
+    changed = tmp_path / "changed.toml"
+    changed.write_text(STUDY.read_text().replace("strength_mpa = 2000.0", "strength_mpa = 2100.0"))
+    assert changed.read_text() != STUDY.read_text()
+    with pytest.raises(ConfigError, match=r"--resume: .*configuration-4/seed-1 was run with another "
+                                          r"configuration") as exc:
+        study_mod.run_study(changed, jobs=1, output=out, resume=True, quiet=True)
+    assert "\n" not in str(exc.value)
