@@ -8,7 +8,6 @@ difference resolved only when it exceeds twice its standard error.
 from __future__ import annotations
 
 import json
-import statistics
 import subprocess
 import sys
 import time
@@ -163,11 +162,10 @@ def run_variants(base: dict, variants: dict, seeds: int, work: Path, jobs: int =
 
 
 def mean_se(values) -> tuple[float, float]:
-    v = [x for x in values if x is not None and np.isfinite(x)]
-    if not v:
-        return np.nan, np.nan
-    m = statistics.mean(v)
-    return m, (statistics.stdev(v) / len(v) ** 0.5 if len(v) > 1 else np.nan)
+    """(mean, standard error) of the finite values: the study's own estimator, so that a
+    benchmark and a study report agree (round-off included)."""
+    from pycrush.analysis.ensemble import mean_se as study_mean_se
+    return study_mean_se(values)[:2]
 
 
 def summarize(results: dict, name: str, keys=METRICS) -> dict:
