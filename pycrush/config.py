@@ -181,17 +181,21 @@ class BreakageSection:
     ramp_update_interval_s: float = _spec(8e-6, lo=0.0, lo_open=True,
                                           doc="simulated time between radius updates of growing "
                                               "fragments [s]")
-    # quasi_static by default: it is the paper's sentence (fragments do not break while the
-    # internal cycle removes their internal stress) and its results stay within the ensemble
-    # scatter when its own parameters are halved or doubled; the concurrent ramp's results move
-    # with the ramp duration and have no limit (docs/convergence-*.md).
-    expansion: str = _spec("quasi_static", choices=("concurrent", "quasi_static"),
-                           doc="quasi_static: the walls are held while a batch grows in "
-                               "increments, each followed by relaxation cycles until the "
-                               "unbalanced-force ratio of the fragments and their neighbours is "
-                               "below relax_tolerance (the paper's internal cycle); concurrent: "
+    # static_solve by default: the paper's internal cycle (fragments grow and relax with the
+    # walls held, and do not break meanwhile), solved as a static problem inside LAMMPS: the
+    # step of the original grains with per-particle masses, one continuous growth ramp, an
+    # end decided by a halt rule. quasi_static is the former hold (increments with Python-side
+    # relaxation, mostly ended by relax_max_s); concurrent grows while the loading goes on
+    # and moves with its ramp duration (docs/convergence-*.md, docs/breakage.md).
+    expansion: str = _spec("static_solve", choices=("concurrent", "quasi_static", "static_solve"),
+                           doc="static_solve: the walls are held while a batch grows in one "
+                               "continuous ramp of hold_ramp_steps and relaxes until it and its "
+                               "neighbours are static (hold_tolerance, hold_speed_m_s), inside "
+                               "LAMMPS, at the original grains' step with scaled masses; "
+                               "quasi_static: the same hold in expansion_increments increments, "
+                               "each relaxed to relax_tolerance or relax_max_s; concurrent: "
                                "fragments grow over ramp_duration_s while the loading goes on "
-                               "(about 13x faster, not converged in the ramp; docs/breakage.md)")
+                               "(not converged in the ramp; docs/breakage.md)")
     sibling_contacts: str = _spec("count", choices=("count", "ignore"),
                                   doc="count: a contact with a fragment of the same parent counts in "
                                       "F_max like any other; ignore: it does not (the overlap the "
@@ -204,6 +208,22 @@ class BreakageSection:
                                        "below which a relaxation ends")
     relax_max_s: float = _spec(4e-4, lo=0.0, lo_open=True,
                                doc="quasi_static: longest relaxation after one increment [s]")
+    hold_ramp_steps: int = _spec(2000, lo=10, hi=10_000_000,
+                                 doc="static_solve: steps (at the original grains' step) over which "
+                                     "new fragments grow from inscribed to final radius")
+    hold_tolerance: float = _spec(0.01, lo=0.0, hi=1.0, lo_open=True,
+                                  doc="static_solve: the hold ends when the mean |net force| of the "
+                                      "fragments and the particles touching them is below this x "
+                                      "the mean normal force of their contacts ...")
+    hold_speed_m_s: float = _spec(0.01, lo=0.0, lo_open=True,
+                                  doc="static_solve: ... and none of them without a particle "
+                                      "contact moves faster than this [m/s] (a flying fragment has "
+                                      "no unbalanced force)")
+    hold_max_steps: int = _spec(50_000, lo=1, doc="static_solve: most relaxation steps after the "
+                                                 "ramp (the cap; its share is in /checks hold_end)")
+    hold_mass_scaling: bool = _spec(True, doc="static_solve: during a hold, particles lighter than "
+                                              "the lightest original grain get the mass that makes "
+                                              "them stable at its step (true masses come back after)")
     strength_mpa: float = _spec(3000.0, lo=0.0, lo_open=True, doc="sigma_lim0: strength at d0")
     reference_diameter_mm: float = _spec(3.0, lo=0.0, lo_open=True, doc="d0")
     weibull_modulus: float = _spec(10.0, lo=0.0, lo_open=True, doc="m (size effect exponent -3/m)")

@@ -23,6 +23,7 @@ from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
+from .hold import StaticHold
 from .replacement import contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
@@ -30,13 +31,18 @@ EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": 
                "parent_id": "", "generation": "",
                "parent_diameter": "m", "force": "N", "force_limit": "N", "ratio": "",
                "contact": "0 particle, -1 bottom, -2 top, -3 side", "other_id": "",
-               "fragments": "", "first_fragment_id": ""}
+               "fragments": "", "first_fragment_id": "",
+               "in_hold": "1: found by a check during a hold (static_solve)"}
 CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "",
                "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J",
                "hold_time": "s (quasi_static: walls held for the batch's growth and relaxation)",
                "relax_time": "s", "unbalanced_ratio": "at the end of the relaxation",
                "fragments_moved_inside": "fragments of parents contracted into the container",
-               "screened": "1: the pre-screen ended the check (ratio_max is then an upper bound)"}
+               "screened": "1: the pre-screen ended the check (ratio_max is then an upper bound)",
+               "in_hold": "1: a check during a hold (static_solve)",
+               "hold_steps": "static_solve: steps of the hold that began here (growth + relaxation)",
+               "relax_steps": "static_solve: steps of that hold after the last ramp ended",
+               "hold_end": "static_solve: 1 static (halt rule met), 2 step cap reached"}
 
 
 class DecisionMismatch(RuntimeError):
@@ -68,6 +74,9 @@ class BreakageHook(Hook):
         self.next_id = 1
         self.mass_min = self.mass_total0 = self.radius_min0 = 0.0
         self._floor: float | None = None  # the criterion's force floor, until particles change
+        self.hold = StaticHold(self)
+        self._in_hold = False
+        self.neighbor_skin = cfg.numerics.neighbor_skin_fraction * cfg.specimen.d_min
 
     # ------------------------------------------------------------- strength
     def strengths(self, diameter: np.ndarray) -> np.ndarray:
@@ -227,7 +236,10 @@ class BreakageHook(Hook):
         """The pre-screen: with no fragment growing, one LAMMPS-side maximum of the contact
         forces decides whether any contact can break; below the criterion's force floor the
         check ends there (returns max F / floor >= the largest F / F_lim; None: full check)."""
-        if not self.b.prescreen or self.growing or self.ended or self.b.verify_decisions:
+        # (during a static-solve hold the growing fragments are not eligible, and their contact
+        # forces only raise the maximum: the screen stays a valid bound)
+        busy = (self.growing and not self._in_hold) or self.ended
+        if not self.b.prescreen or busy or self.b.verify_decisions:
             return None
         if self._floor is None:
             self._floor = self.criterion.force_floor(ctx.engine.particles())
@@ -238,14 +250,17 @@ class BreakageHook(Hook):
     def _blank_check(ctx: StageContext) -> dict:
         return dict(check_step=ctx.step, check_time=ctx.time, broken=0, ratio_max=0.0,
                     ke_before=np.nan, ke_after_ramp=np.nan, ke_bound=np.nan, hold_time=0.0,
-                    relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0)
+                    relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0,
+                    in_hold=0, hold_steps=0, relax_steps=0, hold_end=0)
 
-    def _check(self, ctx: StageContext) -> int:
-        engine = ctx.engine
+    def _assess(self, ctx: StageContext):
+        """One check: its row in the checks table and, if particles break, their
+        (ids, ratio, force, limit, other); None when nothing breaks."""
         screened = self._screened_out(ctx)
         if screened is not None:
-            self.checks.append(dict(self._blank_check(ctx), ratio_max=screened, screened=1))
-            return 0
+            self.checks.append(dict(self._blank_check(ctx), ratio_max=screened, screened=1,
+                                    in_hold=int(self._in_hold)))
+            return None
         ids, ratio, force, flim, other, ratio_max = self._candidates(ctx)
         if self.b.verify_decisions:
             g = self.assess_global(ctx)
@@ -253,15 +268,60 @@ class BreakageHook(Hook):
             if not np.array_equal(expected, ids):
                 raise DecisionMismatch(f"step {ctx.step}: distributed breakage decision "
                                        f"{ids.tolist()} differs from the global one {expected.tolist()}")
-        row = dict(self._blank_check(ctx), broken=len(ids), ratio_max=ratio_max)
+        row = dict(self._blank_check(ctx), broken=len(ids), ratio_max=ratio_max,
+                   in_hold=int(self._in_hold))
         self.checks.append(row)
         self._evaluate_ended_ramps(ctx)
         if len(ids) == 0:
+            return None
+        return row, (ids, ratio, force, flim, other)
+
+    def _check(self, ctx: StageContext) -> int:
+        found = self._assess(ctx)
+        if found is None:
             return 0
+        self._replace(ctx, *found)
+        n = len(found[1][0])
+        if self.b.expansion == "quasi_static":
+            self._expand_held(ctx)
+        elif self.b.expansion == "static_solve":
+            self._in_hold = True
+            try:
+                batches = self.hold.solve(ctx, list(self.growing))
+            finally:
+                self._in_hold = False
+            self.ended += batches
+            self.growing = []
+            self._floor = None
+        return n
+
+    def book_growth_now(self, ctx: StageContext) -> None:
+        """Book the growth work of every batch up to now (a hold ends; checks screened out
+        during it booked none)."""
+        self._book_growth(ctx, np.sum(ctx.engine.allgather(self._growth_increment(self._ends(ctx))),
+                                      axis=0))
+
+    def check_in_hold(self, ctx: StageContext) -> list[dict]:
+        """A breakage check during a static-solve hold (every particle that is not part of
+        the hold may break); returns the new batches, whose fragments join the hold."""
+        found = self._assess(ctx)
+        if found is None:
+            return []
+        batch = self._replace(ctx, *found)
+        ctx.counters["events"] += len(found[1][0])
+        return [batch]
+
+    def _replace(self, ctx: StageContext, row: dict, found) -> dict:
+        """Replace the breaking particles by fragments (created at their inscribed radii,
+        growing); log the events; returns the new batch."""
+        engine = ctx.engine
+        ids, ratio, force, flim, other = found
         row["ke_before"] = engine.kinetic_energy()
         # the state at breakage, before the replacement changes the forces
         load = ctx.loading_state()
         parents = engine.particles(ids)          # sorted by id, like ids
+        if self._in_hold:                        # the hold scaled some masses: the true ones
+            parents.mass = self.hold.mass_of(parents.id, parents.mass)
         plan = plan_replacement(self.fragments, parents.id, parents.position, parents.radius,
                                 parents.mass, parents.velocity, parents.omega,
                                 parents.generation, self.next_id, self.rng)
@@ -290,10 +350,8 @@ class BreakageHook(Hook):
                 generation=int(parents.generation[k]), parent_diameter=2 * float(parents.radius[k]),
                 force=float(force[k]), force_limit=float(flim[k]), ratio=float(ratio[k]),
                 contact=int(min(other[k], 0)), other_id=int(other[k]), fragments=m,
-                first_fragment_id=int(plan.ids[k * m])))
-        if self.b.expansion == "quasi_static":
-            self._expand_held(ctx)
-        return len(ids)
+                first_fragment_id=int(plan.ids[k * m]), in_hold=int(self._in_hold)))
+        return batch
 
     # ------------------------------------------------------------- quasi-static expansion
     def _expand_held(self, ctx: StageContext) -> None:
@@ -321,7 +379,7 @@ class BreakageHook(Hook):
             t_relax, ratio = ctx.time, np.inf
             while ctx.time - t_relax < b.relax_max_s and ratio >= b.relax_tolerance:
                 engine.run(chunk)
-                ratio = self._unbalanced_ratio(ctx, ids)
+                ratio = self.unbalanced_ratio(ctx, ids)
             ratios.append(ratio)
             relax = max(relax, ctx.time - t_relax)
         for batch in batches:
@@ -336,7 +394,7 @@ class BreakageHook(Hook):
         for w, v in held.items():
             engine.set_wall_velocity(w, v)
 
-    def _unbalanced_ratio(self, ctx: StageContext, ids) -> float:
+    def unbalanced_ratio(self, ctx: StageContext, ids) -> float:
         """Mean |net force| / mean normal contact force over the particles ``ids`` and every
         particle touching them (PFC's mean unbalanced-force ratio, on that set)."""
         c = ctx.engine.contacts()

@@ -32,6 +32,12 @@ class NonFiniteError(EngineError):
     """NaN or infinite coordinates (the integration blew up)."""
 
 
+def one_line_error(exc: Exception) -> str:
+    """An engine's exception message on one line (LAMMPS adds a "For more information" line)."""
+    lines = [x.strip() for x in str(exc).strip().splitlines() if x.strip()]
+    return "; ".join(x for x in lines if not x.startswith("For more information")) or "error"
+
+
 @runtime_checkable
 class Engine(Protocol):
     rank: int
@@ -57,7 +63,26 @@ class Engine(Protocol):
     def timestep(self) -> float: ...
     def set_timestep(self, dt: float) -> None: ...
     def restart_clock(self, step: int, time: float) -> None: ...
-    def run(self, steps: int) -> None: ...
+    def run(self, steps: int) -> int:
+        """Advance ``steps`` steps, fewer if a halt condition is met; returns the steps run."""
+
+    # ---- static solves (a held expansion): growth and halting inside the engine
+    def start_growth(self, ids: np.ndarray, radius_final: np.ndarray, duration: float) -> None:
+        """Grow ``ids`` linearly, every step, from their radii now to ``radius_final``, the
+        ramp ending ``duration`` seconds of simulated time from now; masses unchanged."""
+    def stop_growth(self, ids: np.ndarray | None = None) -> None:
+        """End the ramps of ``ids`` (None: all); radii stay where they are."""
+    def set_halt(self, ids: np.ndarray, ratio_below: float, speed_below: float,
+                 every: int) -> None:
+        """From the next run on, stop at the first check (every ``every`` steps) where the
+        mean |net force| of ``ids`` over the mean normal force of their contacts is below
+        ``ratio_below`` and none of them without a particle contact (in flight) is faster
+        than ``speed_below`` [m/s]. Before each of those runs, particles of ``ids`` without
+        a particle contact are brought to rest (rattlers kicked by the growth)."""
+    def clear_halt(self) -> None: ...
+    def halt_measure(self) -> tuple[float, float]:
+        """The halt rule's values after the last run: (unbalanced ratio, largest speed of a
+        particle in flight [m/s]). While a halt is set, runs end on steps the rule checks."""
 
     # ---- what is there
     @property

@@ -82,6 +82,9 @@ class FakeEngine:
         self._pair_contacts = (np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 3)))
         self._wall_contacts: dict = {}
         self._stale = True       # particles changed since the last force computation
+        self._growth = {k: np.zeros(0, np.int64 if k == "ids" else float)
+                        for k in ("ids", "r0", "r1", "t0", "t1")}
+        self._halt: dict | None = None
 
     def _empty(self) -> _Atoms:
         return _Atoms(props={k: np.zeros(0, dt) for k, (_, dt) in self.properties.items()})
@@ -138,15 +141,22 @@ class FakeEngine:
     def restart_clock(self, step: int, time: float) -> None:
         self._step, self._step_offset, self._time = 0, int(step), float(time)
 
-    def run(self, steps: int) -> None:
+    def run(self, steps: int) -> int:
         a, dt = self.a, self._dt
-        self.atom_steps += len(a.id) * int(steps)
+        ran = 0
+        if self._halt is not None:       # as LAMMPS: particles in flight brought to rest
+            i, j, fn, _ = self._pair_contacts
+            free = np.isin(a.id, self._halt["ids"])
+            free[i[fn > 0]] = free[j[fn > 0]] = False
+            a.velocity[free] = 0.0
         for _ in range(int(steps)):
+            self._grow()
             if len(a.id):
                 a.velocity += 0.5 * dt * a.force / a.mass[:, None]
                 a.position += dt * a.velocity
             self._time += dt
             self._step += 1
+            ran += 1
             a.force = self._forces()
             self._stale = False
             if len(a.id):
@@ -154,7 +164,62 @@ class FakeEngine:
                 if np.any(np.abs(a.position) > self.box):
                     raise LostAtomsError(f"a particle escaped the container and left the "
                                          f"simulation box at step {self.step}")
+            if self._halt is not None and self._step % self._halt["every"] == 0 and self._static():
+                break
+        self.atom_steps += len(a.id) * ran
         self.run_calls += 1
+        return ran
+
+    # ---- static solves: linear radius ramps and a halt rule, as the LAMMPS engine has
+    def start_growth(self, ids, radius_final, duration: float) -> None:
+        ids = np.asarray(ids, np.int64)
+        p = self.particles(ids)
+        order = np.argsort(ids)
+        self.stop_growth(ids)
+        g = self._growth
+        g["ids"] = np.concatenate([g["ids"], p.id])
+        g["r0"] = np.concatenate([g["r0"], p.radius])
+        g["r1"] = np.concatenate([g["r1"], np.asarray(radius_final, float)[order]])
+        g["t0"] = np.concatenate([g["t0"], np.full(len(ids), self._time)])
+        g["t1"] = np.concatenate([g["t1"], np.full(len(ids), self._time + duration)])
+
+    def stop_growth(self, ids=None) -> None:
+        g = self._growth
+        keep = np.zeros(len(g["ids"]), bool) if ids is None else \
+            ~np.isin(g["ids"], np.asarray(ids, np.int64))
+        self._growth = {k: v[keep] for k, v in g.items()}
+
+    def _grow(self) -> None:
+        g = self._growth
+        if len(g["ids"]):
+            f = np.clip((self._time + self._dt - g["t0"]) / np.maximum(g["t1"] - g["t0"], 1e-300), 0, 1)
+            self.set_per_atom(g["ids"], radius=g["r0"] + (g["r1"] - g["r0"]) * f)
+
+    def set_halt(self, ids, ratio_below: float, speed_below: float, every: int) -> None:
+        self._halt = dict(ids=np.asarray(ids, np.int64), ratio=ratio_below, speed=speed_below,
+                          every=int(every))
+
+    def clear_halt(self) -> None:
+        self._halt = None
+
+    def halt_measure(self) -> tuple[float, float]:
+        return self._halt_values()
+
+    def _static(self) -> bool:
+        ratio, speed = self._halt_values()
+        return ratio < self._halt["ratio"] and speed < self._halt["speed"]
+
+    def _halt_values(self) -> tuple[float, float]:
+        h, a = self._halt, self.a
+        rows = np.isin(a.id, h["ids"])
+        i, j, fn, _ = self._pair_contacts
+        touching = fn[rows[i] & rows[j]] if len(i) else np.zeros(0)
+        mean_contact = float(np.mean(np.abs(touching))) if len(touching) else 0.0
+        ratio = float(np.mean(np.linalg.norm(a.force[rows], axis=1))) / (mean_contact + 1e-300)
+        free = rows.copy()
+        free[i[fn > 0]] = free[j[fn > 0]] = False       # particles without a pair contact
+        speed = float(np.max(np.linalg.norm(a.velocity[free], axis=1))) if free.any() else 0.0
+        return ratio, speed
 
     # ---- contacts (particle-particle O(N^2): tests use a few hundred at most)
     def _wall_normals(self, name):

@@ -162,9 +162,9 @@ def test_consolidation_mode_and_expansion_choices():
 
 
 def test_default_expansion_is_the_papers_held_one_and_fast_keeps_the_concurrent_ramp():
-    # the held (quasi-static) expansion is the converged, paper-faithful default
-    # (docs/convergence-quasi_static.md); the fast preset was measured with the concurrent ramp
-    assert config_from_dict({}).breakage.expansion == "quasi_static"
+    # the held expansion, solved as a static problem inside LAMMPS, is the paper-faithful
+    # default (docs/breakage.md); the fast preset was measured with the concurrent ramp
+    assert config_from_dict({}).breakage.expansion == "static_solve"
     assert config_from_dict({"run": {"preset": "fast"}}).breakage.expansion == "concurrent"
     assert config_from_dict({"run": {"preset": "fast"},
                              "breakage": {"expansion": "quasi_static"}}).breakage.expansion == "quasi_static"

@@ -260,3 +260,60 @@ def test_ignored_sibling_contacts_are_the_same_parents_fragments():
                        owned=np.ones(4, bool))
     assert list(hook._ignored(ends)) == [True, True, False, False]
     assert BreakageHook(_grain_cfg())._ignored(ends) is None        # "count": nothing ignored
+
+
+class MassTrace(Hook):
+    """After every chunk (so after any hold the breakage hook ran in it), the mass of every
+    particle: a particle present before and after must keep its mass to the last bit."""
+    name = "mass_trace"
+
+    def __init__(self):
+        self.last, self.changed, self.compared = {}, [], 0
+
+    def after_chunk(self, ctx, steps):
+        p = ctx.engine.particles()
+        now = dict(zip(p.id.tolist(), p.mass.tolist()))
+        for i, m in now.items():
+            if i in self.last:
+                self.compared += 1
+                if m != self.last[i]:
+                    self.changed.append((i, self.last[i], m))
+        self.last = now
+
+
+def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path):
+    """expansion = static_solve on the fake engine: the plates stop for the hold, the
+    fragments grow in one ramp inside the engine, then relax until the halt rule or the cap
+    (frictionless fragments squeezed between free plates slide apart, so here the cap: the
+    LAMMPS scene of test_quasi_static_run shows the rule); masses scaled for the hold come
+    back bit for bit, total mass is conserved, and nothing is left growing."""
+    trace, masses = Trace(), MassTrace()
+    cfg = _grain_cfg(expansion="static_solve", hold_ramp_steps=200, hold_tolerance=0.05,
+                     hold_max_steps=1000)
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K, hooks=[trace, masses])
+    d.run()
+    ch = read_table(tmp_path / "results.h5", "checks")
+    holds = ch["broken"] > 0
+    assert holds.sum() >= 1
+    assert np.all(np.isin(ch["hold_end"][holds], [1, 2]))
+    assert np.all(ch["hold_steps"][holds] >= 200)                 # the ramp ran in full
+    capped = ch["hold_end"][holds] == 2
+    assert np.all(ch["relax_steps"][holds][capped] == 1000)       # the cap, exactly
+    assert np.all(ch["relax_steps"][holds] <= 1000)
+    held = ch["hold_time"][holds]
+    t, x = np.array(trace.rows).T
+    rate = 2 * cfg.compression.plate_speed
+    lost = (np.diff(t) * rate - np.diff(x))
+    assert np.sort(lost[lost > 1e-12]) == pytest.approx(np.sort(held) * rate, rel=1e-6)
+    assert d.hook("breakage").hold.scaled_total > 0               # the fragments were scaled
+    assert masses.compared > 0 and masses.changed == []
+    comp = read_table(tmp_path / "results.h5", "compression")
+    m0 = read_table(tmp_path / "results.h5", "compression")["mass_total"][0]
+    assert np.all(np.abs(comp["mass_total"] - m0) <= 1e-12 * m0)
+    assert not d.hook("breakage").growing
+    assert not np.any(trace.engine.particles().growing)
+    # the fragments end at their final radii: radius = mass radius at the simulation density
+    p = trace.engine.particles()
+    rho = cfg.simulation_density
+    assert np.allclose(p.radius, (3 * p.mass / (4 * np.pi * rho)) ** (1 / 3), rtol=1e-12)
+    assert d.atom_steps == trace.engine.atom_steps > 0

@@ -1,0 +1,193 @@
+"""The held expansion as a static solve (``[breakage].expansion = "static_solve"``).
+
+While the plates are held, the growth of new fragments and the relaxation after it are a
+numerical solve for the static state the fragments reach inside their neighbourhood, not
+material behaviour: what matters is the static equilibrium it ends in, not the path of
+inertia. So, as PFC's "local time steps" do (density scaling for static solutions):
+
+1. The walls stop and the time step becomes that of the original grains; every particle
+   lighter than the lightest original grain gets the mass that makes it stable at that
+   step (m x (r_ref / r_m)^2, r_m its mass radius; rotational inertia follows the mass).
+2. Every fragment of the batch grows continuously, every step, from its inscribed radius
+   to its final one inside LAMMPS (``Engine.start_growth``), over ``hold_ramp_steps``
+   steps: no increments, so no overlap jumps between tangent siblings.
+3. Then LAMMPS runs until the fragments and the particles touching them are static
+   (``Engine.set_halt``: unbalanced ratio below ``hold_tolerance`` and none of them faster
+   than ``hold_speed_m_s``), at most ``hold_max_steps`` steps (the cap; its share is in
+   the checks table).
+4. Breakage checks go on at the check interval for every particle that is not part of a
+   growing batch: a neighbour loaded past its strength by the growth breaks when it gets
+   there (not at the first check after the hold, up to twice its strength), and its
+   fragments join the hold (their ramp starts then; the halt waits for them).
+5. The true masses come back exactly, the walls go on, the fragments may break from now on.
+
+Every fragment of a hold counts as growing until the hold ends: the paper exempts fragments
+from breakage while the internal cycle removes their internal stress.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..run.hooks import StageContext
+
+if TYPE_CHECKING:
+    from .hook import BreakageHook
+
+HALT_EVERY = 10           # steps between the halt rule's evaluations inside LAMMPS
+END_TOLERANCE, END_CAP = 1, 2
+
+
+def hold_masses(mass: np.ndarray, density: float, r_ref: float) -> np.ndarray:
+    """Masses that make every particle stable at the Rayleigh step of a sphere of radius
+    ``r_ref``: the Rayleigh step is proportional to r sqrt(rho), so a particle of mass
+    radius r_m < r_ref gets the density rho (r_ref / r_m)^2; heavier ones keep theirs."""
+    mass = np.asarray(mass, float)
+    r_m = (3.0 * mass / (4.0 * np.pi * density)) ** (1.0 / 3.0)
+    return mass * np.maximum(1.0, (r_ref / r_m) ** 2)
+
+
+class StaticHold:
+    """One hold at a time, run by the breakage hook when a check breaks particles."""
+
+    def __init__(self, hook: "BreakageHook"):
+        self.hook = hook
+        self.b = hook.b
+        self.true_mass: dict[int, float] = {}   # particles whose mass the hold scaled
+        self.scaled_total = 0                   # particle-holds with a scaled mass (tests)
+
+    # ------------------------------------------------------------------ masses
+    def _scale(self, ctx: StageContext, ids: np.ndarray | None = None) -> None:
+        """Hold masses for ``ids`` (None: every particle), remembering the true ones."""
+        if not self.b.hold_mass_scaling:
+            return
+        engine = ctx.engine
+        p = engine.particles(ids)
+        true = np.array([self.true_mass.get(int(i), m) for i, m in zip(p.id, p.mass)])
+        scaled = hold_masses(true, self.hook.density, self.hook.radius_min0)
+        change = scaled != true
+        for i, m in zip(p.id[change], true[change]):
+            self.true_mass.setdefault(int(i), float(m))
+        if change.any():
+            engine.set_per_atom(p.id[change], mass=scaled[change])
+            self.scaled_total += int(change.sum())
+
+    def _restore(self, ctx: StageContext) -> None:
+        if not self.true_mass:
+            return
+        ids = np.fromiter(self.true_mass, np.int64)
+        present = np.isin(ids, ctx.engine.particles(ids).id)   # broken ones are gone
+        ids = ids[present]
+        ctx.engine.set_per_atom(ids, mass=np.array([self.true_mass[int(i)] for i in ids]))
+        self.true_mass = {}
+
+    def mass_of(self, ids, scaled_mass) -> np.ndarray:
+        """True masses of ``ids`` (the engine holds scaled ones during a hold)."""
+        return np.array([self.true_mass.get(int(i), float(m)) for i, m in zip(ids, scaled_mass)])
+
+    # ------------------------------------------------------------------ the solve
+    def _chunk(self, ctx: StageContext, dt: float, check_steps: int, rate: float) -> int:
+        """Steps of the next run: the check interval, shorter while fragments grow so that
+        no pair closes by more than a quarter of the neighbour skin within one run (growing
+        radii never trigger a neighbour rebuild; each run starts with one)."""
+        if rate <= 0.0:
+            return check_steps
+        return max(1, min(check_steps, int(0.125 * self.hook.neighbor_skin / (rate * dt))))
+
+    def solve(self, ctx: StageContext, batches: list[dict]) -> list[dict]:
+        """Hold the walls and solve for the static state of ``batches`` (and of every batch
+        that breaks off meanwhile; all of them are returned); see the module docstring."""
+        hook, b, engine = self.hook, self.b, ctx.engine
+        held = {w: engine.wall_velocity(w) for w in ctx.container.walls}
+        for w in held:
+            engine.set_wall_velocity(w, 0.0)
+        dt = ctx.stable_timestep(hook.radius_min0)
+        engine.set_timestep(dt)
+        self._scale(ctx)
+        ramp = b.hold_ramp_steps * dt
+        check_steps = max(1, math.ceil(b.check_interval_s / dt - 1e-9))
+        t0, steps, relax_steps, ended = ctx.time, 0, 0, 0
+        in_hold = list(batches)
+        for batch in in_hold:
+            self._start(ctx, batch, ramp)
+        growing_ids = np.concatenate([bt["ids"] for bt in in_hold])
+        halting = False
+        while True:
+            rate = max((bt["rate"] for bt in in_hold if bt["hold_t1"] > ctx.time), default=0.0)
+            want = self._chunk(ctx, dt, check_steps, rate)
+            if halting:
+                want = min(want, b.hold_max_steps - relax_steps)
+            ran = engine.run(want)
+            steps += ran
+            if halting:
+                relax_steps += ran
+            self._update_radii(ctx, in_hold)
+            new = hook.check_in_hold(ctx)
+            if new:
+                for batch in new:
+                    self._scale(ctx, batch["ids"])
+                    self._start(ctx, batch, ramp)
+                in_hold += new
+                growing_ids = np.concatenate([growing_ids] + [bt["ids"] for bt in new])
+                if halting:
+                    engine.clear_halt()
+                    halting = False
+                continue
+            grown = all(bt["hold_t1"] <= ctx.time + 1e-6 * dt for bt in in_hold)
+            if not halting and grown:
+                self._finish_growth(ctx, in_hold)
+                members = self._neighbourhood(ctx, growing_ids)
+                engine.set_halt(members, b.hold_tolerance, b.hold_speed_m_s, HALT_EVERY)
+                halting, relax_steps = True, 0
+                continue
+            if halting:
+                ratio, speed = engine.halt_measure()
+                if ratio < b.hold_tolerance and speed < b.hold_speed_m_s:
+                    ended = END_TOLERANCE
+                    break
+                if relax_steps >= b.hold_max_steps:
+                    ended = END_CAP
+                    break
+        engine.clear_halt()
+        hook.book_growth_now(ctx)
+        self._restore(ctx)
+        engine.set_per_atom(growing_ids, growing=np.zeros(len(growing_ids), np.int64))
+        for w, v in held.items():
+            engine.set_wall_velocity(w, v)
+        # the hold is booked on the check that began it (batches found during it have their
+        # own rows, marked in_hold)
+        batches[0]["check"].update(hold_time=ctx.time - t0, relax_time=relax_steps * dt,
+                                   unbalanced_ratio=ratio, hold_steps=steps,
+                                   relax_steps=relax_steps, hold_end=ended)
+        return in_hold
+
+    def _start(self, ctx: StageContext, batch: dict, ramp: float) -> None:
+        batch["hold_t0"], batch["hold_t1"] = ctx.time, ctx.time + ramp
+        batch["rate"] = float(np.max(batch["r1"] - batch["r0"])) / ramp
+        ctx.engine.start_growth(batch["ids"], batch["r1"], ramp)
+
+    @staticmethod
+    def _update_radii(ctx: StageContext, batches: list[dict]) -> None:
+        """Where each ramp is now (for the growth-work book of the next full check)."""
+        for bt in batches:
+            f = min(1.0, (ctx.time - bt["hold_t0"]) / max(bt["hold_t1"] - bt["hold_t0"], 1e-300))
+            bt["r_set"] = bt["r0"] + (bt["r1"] - bt["r0"]) * f
+
+    @staticmethod
+    def _finish_growth(ctx: StageContext, batches: list[dict]) -> None:
+        """Every ramp has ended: the exact final radii (the ramp's own product r x factor
+        may differ from r_final in the last bits), ramps removed."""
+        ctx.engine.stop_growth()
+        for bt in batches:
+            ctx.engine.set_per_atom(bt["ids"], radius=bt["r1"])
+            bt["r_set"] = bt["r1"]
+
+    @staticmethod
+    def _neighbourhood(ctx: StageContext, ids: np.ndarray) -> np.ndarray:
+        """The fragments and every particle touching them now."""
+        c = ctx.engine.contacts()
+        touching = np.isin(c.id1, ids) | np.isin(c.id2, ids)
+        members = np.union1d(ids, np.concatenate([c.id1[touching], c.id2[touching]]))
+        return members[members > 0]

@@ -1,0 +1,78 @@
+"""Creating, changing and deleting particles in LAMMPS.
+
+Part of :class:`pycrush.engine.lammps.LammpsEngine` (a mixin). Every rank passes the same
+arrays; each sets what it owns.
+"""
+from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
+
+from .api import EngineError
+
+
+class LammpsAtoms:
+    def create_particles(self, ids: np.ndarray, position: np.ndarray, radius: np.ndarray,
+                         mass: np.ndarray, velocity: np.ndarray | None = None,
+                         atom_type: int = 1, **values) -> None:
+        """Create particles in bulk with explicit ids (every rank passes the same arrays);
+        ``values``: per-atom properties (generation=..., strength=..., omega=...)."""
+        ids = np.asarray(ids, np.int64)
+        n = len(ids)
+        if n == 0:
+            return
+        position = np.asarray(position, float).reshape(n, 3)
+        if np.any(~np.isfinite(position)):
+            raise EngineError("create_particles: non-finite position")
+        before = self.natoms
+        self.lmp.create_atoms(n, ids.tolist(), [atom_type] * n, position.ravel().tolist(),
+                              None if velocity is None else np.asarray(velocity, float).ravel().tolist())
+        if self._input is not None:
+            self._input.write(f"# pycrush: created {n} particles (ids {ids.min()}..{ids.max()})\n")
+        if self.natoms != before + n:
+            raise EngineError(f"create_particles: asked for {n} particles, LAMMPS created "
+                              f"{self.natoms - before} (positions outside the box?)")
+        self.set_per_atom(ids, radius=radius, mass=mass, **values)
+        self._topology_changed = True
+
+    def set_per_atom(self, ids: np.ndarray, **values) -> None:
+        """Set per-atom values of the particles ``ids`` (those owned by this rank): radius,
+        mass, position, velocity, omega and the properties. A position moved across a
+        sub-domain boundary is migrated at the next run's setup."""
+        ids = np.asarray(ids, np.int64)
+        nlocal = self._nlocal()
+        local_ids = self._atom("id", nlocal, dtype=np.int64)
+        local_index = np.full(len(ids), -1)
+        if nlocal:
+            order = np.argsort(local_ids)
+            cand = order[np.clip(np.searchsorted(local_ids[order], ids), 0, nlocal - 1)]
+            local_index = np.where(local_ids[cand] == ids, cand, -1)
+        mine = local_index >= 0
+        li = local_index[mine]
+        names = dict(radius="radius", mass="rmass", position="x", velocity="v", omega="omega",
+                     **{k: v[0] for k, v in self.properties.items()})
+        for key, value in values.items():
+            if value is None:
+                continue
+            if key not in names:
+                raise EngineError(f"set_per_atom: unknown per-atom value {key!r}")
+            if not len(li):
+                continue
+            arr = self.lmp.numpy.extract_atom(names[key])
+            if key in ("position", "velocity", "omega"):
+                arr[li] = np.asarray(value, float).reshape(len(ids), 3)[mine]
+            else:
+                arr[li] = np.broadcast_to(np.asarray(value), ids.shape)[mine]
+        self._dirty = True
+
+    def delete_particles(self, ids: Iterable[int]) -> None:
+        ids = [int(i) for i in ids]
+        if not ids:
+            return
+        for k in range(0, len(ids), 500):     # chunks keep each command line short
+            self.command(f"group pc_delete id {' '.join(map(str, ids[k:k + 500]))}")
+        self.command("delete_atoms group pc_delete compress no")
+        self.command("group pc_delete delete")
+        self._dirty = self._topology_changed = True
+

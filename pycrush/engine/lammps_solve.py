@@ -1,0 +1,210 @@
+"""Growth ramps and halting inside LAMMPS: the two mechanisms of a static solve.
+
+A held expansion is a numerical solve, not material behaviour, so it should run inside
+LAMMPS' own loop instead of being stepped from Python (a hold of 48 steps per ``run`` call
+and a ratio gathered into Python every 10 steps was 90 % of a paper-scale run):
+
+- :class:`GrowthRamp` grows particles continuously, every step, with ``fix adapt ... atom
+  diameter``. That fix takes one equal-style variable per group, scales each atom's radius
+  *at setup* by it, and resets that reference at every ``run ... pre yes``
+  (docs/lammps-pitfalls.md). So the ramp is redefined before every run from the radii of
+  that moment: each particle's rate r' / r in this run is (r_final - r_now) / r_now / (time
+  left), and particles of equal rate share one group and one variable; the growth is linear
+  in radius and continuous across runs, and ends exactly on r_final.
+  Each run starts with ``pre yes`` (a full neighbour build), because growing radii never
+  trigger a rebuild by themselves: the caller keeps the growth of one run below the skin.
+  The groups are those of one run: particles that grow at the same relative rate in it
+  (one batch, mostly), so LAMMPS' 32 groups limit one run, never a hold. The fixes are
+  removed after each run: a fix adapt still defined when atoms were deleted crashed LAMMPS.
+- :class:`Halt` ends a run on a condition computed inside LAMMPS (``fix halt``): the mean
+  unbalanced force of a group of particles over the mean normal force of their contacts
+  below a tolerance AND no particle of the group without a pair contact faster than a
+  speed (a particle in flight has no contact force, so the ratio alone takes flight for
+  equilibrium). Particles in contact are not guarded by speed: frictional spheres without
+  rolling resistance keep rolling modes that carry no force (a whole confined layer kept
+  turning at 2.4 mm/s with the unbalanced ratio at 1e-3), and a balanced state is static
+  in the sense the solve needs. Particles without a pair contact are brought to rest before
+  each run of the relaxation (see :meth:`Halt.before_run`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+MAX_RAMP_GROUPS = 12      # LAMMPS has 32 groups; the templates and pycrush use a few
+
+
+def id_group_commands(name: str, ids) -> list[str]:
+    """``group NAME id ...`` in lines of at most 500 ids (LAMMPS line length)."""
+    ids = [int(i) for i in ids]
+    return [f"group {name} id {' '.join(map(str, ids[k:k + 500]))}" for k in range(0, len(ids), 500)]
+
+
+def ramp_classes(rate: np.ndarray, span: np.ndarray, max_groups: int = MAX_RAMP_GROUPS):
+    """Particles -> ramp groups of one run: (labels, group rate, group span).
+
+    ``rate``: each particle's relative growth rate in this run (dr/dt / r, 1/s); ``span``: how
+    long it grows in this run [s] (its ramp may end before the run does). Equal values share
+    a group exactly. Where more than ``max_groups`` groups would be needed (many batches of
+    different ages in one hold), rates are binned in log space, the bin growing tenfold until
+    they fit: a particle then grows at its bin's mean rate in this run, and the next run plans
+    again from the radius it reached (the error does not accumulate); a ramp's last run ends
+    on its exact final radius (:meth:`GrowthRamp.after_run`)."""
+    rate, span = np.asarray(rate, float), np.asarray(span, float)
+    width = 1e-12
+    while True:
+        keys = np.stack([np.round(np.log(np.maximum(rate, 1e-300)) / width), span], axis=1)
+        uniq, labels = np.unique(keys, axis=0, return_inverse=True)
+        if len(uniq) <= max_groups or width > 10.0:
+            break
+        width *= 10.0
+    labels = labels.ravel()
+    g_rate = np.array([np.mean(rate[labels == g]) for g in range(len(uniq))])
+    return labels, g_rate, uniq[:, 1]
+
+
+class GrowthRamp:
+    """Linear radius ramps of some particles, inside LAMMPS (see the module docstring)."""
+
+    def __init__(self, engine):
+        self.e = engine
+        self.ids = np.zeros(0, np.int64)
+        self.r_final = np.zeros(0)
+        self.t_end = np.zeros(0)
+        self._groups = 0               # ramp groups defined in LAMMPS now
+
+    @property
+    def active(self) -> bool:
+        return len(self.ids) > 0
+
+    def start(self, ids, radius_final, duration: float) -> None:
+        """Add particles ``ids`` growing from their radius now to ``radius_final``, ending
+        ``duration`` seconds of simulated time from now. Particles already ramping keep
+        their own end."""
+        ids = np.asarray(ids, np.int64)
+        keep = ~np.isin(self.ids, ids)
+        self.ids = np.concatenate([self.ids[keep], ids])
+        self.r_final = np.concatenate([self.r_final[keep], np.asarray(radius_final, float)])
+        self.t_end = np.concatenate([self.t_end[keep], np.full(len(ids), self.e.time + duration)])
+
+    def remove(self, ids) -> None:
+        """Stop ramping ``ids`` (their radius stays where it is)."""
+        keep = ~np.isin(self.ids, np.asarray(ids, np.int64))
+        self.ids, self.r_final, self.t_end = self.ids[keep], self.r_final[keep], self.t_end[keep]
+
+    def stop(self) -> None:
+        self.remove(self.ids)
+
+    # ---------------------------------------------------------------- LAMMPS side
+    def before_run(self, steps: int) -> None:
+        """Define this run's growth from the radii of now (called before every run)."""
+        if not self.active:
+            return
+        now, dt = float(self.e.time), float(self.e.timestep)
+        run = steps * dt
+        order = np.argsort(self.ids)
+        ids, r_final, t_end = self.ids[order], self.r_final[order], self.t_end[order]
+        r_now = self.e.particles(ids).radius
+        left = np.maximum(t_end - now, dt)                  # the rest of each ramp [s]
+        rate = np.maximum(r_final - r_now, 0.0) / r_now / left
+        span = np.minimum(left, run)
+        labels, g_rate, g_span = ramp_classes(rate, span)
+        for g in range(len(g_rate)):
+            name = f"pc_ramp{g}"
+            for cmd in id_group_commands(name, ids[labels == g]):
+                self.e.command(cmd)
+            q, te = float(g_rate[g]), float(g_span[g])
+            # s(t) = 1 + q (t - now) until the group's ramp or the run ends, then constant
+            self.e.command(f"variable {name} equal 1.0+{q!r}*ternary(time-{now!r}<{te!r},"
+                           f"time-{now!r},{te!r})")
+            self.e.command(f"fix {name} {name} adapt 1 atom diameter v_{name} "
+                           f"scale yes mass no reset no")
+        self._groups = len(g_rate)
+        self.e.mark_dirty()      # the fixes act from the next setup on: 'pre yes'
+
+    def after_run(self) -> None:
+        """Remove the fixes right after the run (a fix adapt left defined while atoms were
+        deleted crashed LAMMPS, and every run defines its own); ramps that have ended get
+        their exact final radii and are dropped."""
+        for g in range(self._groups):
+            self.e.command(f"unfix pc_ramp{g}")
+            self.e.command(f"group pc_ramp{g} delete")
+        self._groups = 0
+        if not self.active:
+            return
+        done = self.t_end <= self.e.time + 1e-6 * self.e.timestep
+        if done.any():
+            self.e.set_per_atom(self.ids[done], radius=self.r_final[done])
+            self.remove(self.ids[done])
+
+
+class Halt:
+    """End runs early when a group of particles is static (``fix halt``)."""
+
+    def __init__(self, engine):
+        self.e = engine
+        self.active = False
+        self._settled_once = False   # the dynamic group is set up by the first run
+
+    def set(self, ids, ratio_below: float, speed_below: float, every: int) -> None:
+        """From the next run on, stop at the first check (every ``every`` steps) where the
+        unbalanced-force ratio of particles ``ids`` is below ``ratio_below`` and none of them
+        without a pair contact moves faster than ``speed_below`` [m/s]."""
+        self.clear()
+        for cmd in id_group_commands("pc_hold", ids):
+            self.e.command(cmd)
+        for cmd in (
+                "variable pc_fnet atom sqrt(fx^2+fy^2+fz^2)",
+                # speed of particles without any pair contact (a particle in flight)
+                "compute pc_hold_z pc_hold contact/atom",
+                "variable pc_free atom c_pc_hold_z<0.5",
+                "variable pc_speed atom sqrt(vx^2+vy^2+vz^2)*v_pc_free",
+                f"group pc_free dynamic pc_hold var pc_free every {int(every)}",
+                "compute pc_hold_f pc_hold reduce ave v_pc_fnet",
+                "compute pc_hold_v pc_hold reduce max v_pc_speed",
+                "compute pc_hold_pl pc_hold pair/local force cutoff radius",
+                "compute pc_hold_fc pc_hold reduce aveabs c_pc_hold_pl inputs local",
+                "variable pc_ubr equal c_pc_hold_f/(c_pc_hold_fc+1e-300)",
+                f"variable pc_static equal (v_pc_ubr<{float(ratio_below)!r})&&"
+                f"(c_pc_hold_v<{float(speed_below)!r})",
+                f"fix pc_halt all halt {int(every)} v_pc_static > 0.5 error continue message no"):
+            self.e.command(cmd)
+        self.active, self.every = True, int(every)
+        self.e.mark_dirty()
+
+    def align(self, steps: int) -> int:
+        """Steps that make the run end on a step the halt rule evaluates (LAMMPS' counter a
+        multiple of ``every``), so that its values can be read afterwards."""
+        if not self.active:
+            return steps
+        now = int(self.e.lmp.get_thermo("step"))
+        return max(1, -(-(now + steps) // self.every) * self.every - now)
+
+    def measure(self) -> tuple[float, float]:
+        """(unbalanced ratio, largest speed of a particle in flight [m/s]) of the group at
+        the end of the last run (which :meth:`align` made a step of the rule)."""
+        lm = self.e._lm
+        ratio = float(self.e.lmp.extract_variable("pc_ubr"))
+        speed = float(self.e.lmp.numpy.extract_compute("pc_hold_v", lm.LMP_STYLE_GLOBAL,
+                                                       lm.LMP_TYPE_SCALAR))
+        return ratio, speed
+
+    def before_run(self) -> None:
+        """Bring the group's particles without a pair contact to rest: in a static solve a
+        particle in flight is a rattler kicked by the growth (it carries no load, and any
+        place in its cage is static); left flying, it bounced for tens of thousands of steps
+        with the rest of the neighbourhood long static."""
+        if self.active and self._settled_once:
+            self.e.command("velocity pc_free set 0.0 0.0 0.0")
+        self._settled_once = self.active
+
+    def clear(self) -> None:
+        self._settled_once = False
+        if not self.active:
+            return
+        for cmd in ("unfix pc_halt", "group pc_free delete", "uncompute pc_hold_fc", "uncompute pc_hold_pl",
+                    "uncompute pc_hold_v", "uncompute pc_hold_f",
+                    "uncompute pc_hold_z", "variable pc_free delete", "variable pc_speed delete", "variable pc_static delete",
+                    "variable pc_ubr delete", "group pc_hold delete"):
+            self.e.command(cmd)
+        self.active = False
+        self.e.mark_dirty()
