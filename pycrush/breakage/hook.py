@@ -125,7 +125,10 @@ class BreakageHook(Hook):
             self.next_update = ctx.time + self.b.ramp_update_interval_s
         if now >= self.next_check:
             self.next_check = ctx.time + self.b.check_interval_s
-            ctx.counters["events"] += self._check(ctx)
+            # (not "+= self._check(ctx)": a hold inside the check adds its own events to the
+            # counter, which that statement would overwrite with the value read before)
+            found = self._check(ctx)
+            ctx.counters["events"] += found
 
     # ------------------------------------------------------------- ramps
     def _update_ramps(self, ctx: StageContext) -> None:

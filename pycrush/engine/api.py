@@ -53,6 +53,8 @@ class Engine(Protocol):
     def commands(self, text: str, source: str = "") -> None:
         """Run an input text (rendered templates); ``source`` names it in errors."""
     def log_note(self, text: str) -> None: ...
+    def quiet_log(self, quiet: bool) -> None:
+        """While ``quiet``, the engine's own output of each run stays out of its log."""
 
     # ---- clock
     @property

@@ -122,6 +122,9 @@ class FakeEngine:
     def log_note(self, text: str) -> None:
         self.inputs.append(f"# note: {text}")
 
+    def quiet_log(self, quiet: bool) -> None:
+        pass
+
     # ---- clock
     @property
     def step(self) -> int:

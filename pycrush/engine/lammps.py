@@ -28,6 +28,7 @@ from ..state import PARTICLE_PROPERTIES
 from .api import EngineError, LostAtomsError, NonFiniteError, one_line_error
 from .lammps_atoms import LammpsAtoms
 from .lammps_read import LammpsReading
+from .lammps_record import InputRecord
 from .lammps_solve import GrowthRamp, Halt
 from .lammps_walls import LammpsWalls
 
@@ -117,15 +118,12 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         self.nprocs = comm.Get_size() if comm is not None else 1
         self.properties = dict(properties)
         args = ["-screen", "none", "-nocite"]
-        self._input = None
-        if run_dir is not None:
-            run_dir = Path(run_dir)
-            # -log has no append form: a resumed run opens its log with the 'log' command
-            args += ["-log", "none" if append_log else str(run_dir / "log.lammps")]
-            if self.rank == 0:
-                self._input = open(run_dir / "lammps_input.lmp", "a" if append_log else "w")
-        else:
-            args += ["-log", "none"]
+        self._log = Path(run_dir) / "log.lammps" if run_dir is not None else None
+        self._quiet = False           # chunk runs kept out of log.lammps (see quiet_log)
+        self._input = InputRecord(Path(run_dir) / "lammps_input.lmp"
+                                  if run_dir is not None and self.rank == 0 else None, append_log)
+        # -log has no append form: a resumed run opens its log with the 'log' command
+        args += ["-log", "none" if append_log or self._log is None else str(self._log)]
         kw = {"cmdargs": args}
         if comm is not None:
             kw["comm"] = comm
@@ -161,9 +159,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         if self.lmp is not None:
             self.lmp.close()
             self.lmp = None
-        if self._input is not None:
-            self._input.close()
-            self._input = None
+        self._input.close()
 
     @property
     def version(self) -> int:
@@ -194,14 +190,18 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
                     problems.append(f"{where}: this LAMMPS has no {category} style {words[k]!r}")
         return problems
 
-    def command(self, cmd: str, where: str = "") -> None:
-        if self._input is not None:
-            self._input.write(cmd + "\n")
-            self._input.flush()
+    def command(self, cmd: str, where: str = "", record: bool = True) -> None:
+        """One LAMMPS command; ``record=False`` keeps it out of lammps_input.lmp (bookkeeping
+        the caller describes there itself)."""
+        if record:
+            self._input.write(cmd)
         try:
             self.lmp.command(cmd)
         except Exception as exc:  # noqa: BLE001 - LAMMPS raises a bare Exception
             msg = one_line_error(exc)
+            if self._quiet:            # the error belongs in the log even between snapshots
+                self.quiet_log(False)
+                self.log_note(f"ERROR at step {self.step}: {msg}")
             if "Lost atoms" in msg or "lost atoms" in msg:
                 raise LostAtomsError(
                     f"a particle escaped the container and left the simulation box at step "
@@ -227,15 +227,31 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         for path, n, line in lines:
             stripped = line.strip()
             if not stripped or stripped.startswith("#"):
-                if self._input is not None:
-                    self._input.write(line + "\n")
+                self._input.write(line)
                 continue
             self.command(line, where=f"{path}:{n}" if path else "")
 
     def log_note(self, text: str) -> None:
         """A line in log.lammps (LAMMPS 'print'), e.g. a pycrush warning next to the thermo."""
         safe = text.replace('"', "'").replace("$", "").replace("\n", " ")
+        if self._quiet:
+            self.lmp.command(f"log {self._log} append")
         self.command(f'print "{safe}" screen no')
+        if self._quiet:
+            self.lmp.command("log none")
+
+    def quiet_log(self, quiet: bool) -> None:
+        """Keep LAMMPS' output of each run (a header, thermo lines, the loop time) out of
+        log.lammps while ``quiet``: a breaking run makes tens of thousands of runs, and its
+        log reached 20 MB at paper scale. Notes (:meth:`log_note`) and errors still go there."""
+        if self._log is None or quiet == self._quiet:
+            return
+        self.lmp.command("log none" if quiet else f"log {self._log} append")
+        self._quiet = quiet
+
+    def record(self, text: str) -> None:
+        """A comment in lammps_input.lmp."""
+        self._input.write(f"# pycrush: {text}")
 
     def run(self, steps: int) -> int:
         """Advance ``steps`` time steps (fewer if a halt condition ends the run); returns
@@ -249,7 +265,9 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         first = self.lmp.get_thermo("step")
         t0 = time.perf_counter()
         try:
-            self.command(f"run {int(steps)} pre {'yes' if self._dirty else 'no'} post no")
+            line = f"run {int(steps)} pre {'yes' if self._dirty else 'no'} post no"
+            self._input.run(line)
+            self.command(line, record=False)
         finally:
             self.ramp.after_run()
         self.run_seconds += time.perf_counter() - t0

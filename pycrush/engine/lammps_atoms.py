@@ -28,8 +28,7 @@ class LammpsAtoms:
         before = self.natoms
         self.lmp.create_atoms(n, ids.tolist(), [atom_type] * n, position.ravel().tolist(),
                               None if velocity is None else np.asarray(velocity, float).ravel().tolist())
-        if self._input is not None:
-            self._input.write(f"# pycrush: created {n} particles (ids {ids.min()}..{ids.max()})\n")
+        self.record(f"created {n} particles (ids {ids.min()}..{ids.max()})")
         if self.natoms != before + n:
             raise EngineError(f"create_particles: asked for {n} particles, LAMMPS created "
                               f"{self.natoms - before} (positions outside the box?)")

@@ -85,6 +85,9 @@ class GrowthRamp:
         self.ids = np.concatenate([self.ids[keep], ids])
         self.r_final = np.concatenate([self.r_final[keep], np.asarray(radius_final, float)])
         self.t_end = np.concatenate([self.t_end[keep], np.full(len(ids), self.e.time + duration)])
+        self.e.record(f"{len(ids)} particles (ids {ids.min()}..{ids.max()}) grow linearly to their "
+                      f"final radii by time {self.e.time + duration!r}: before every run a fix "
+                      f"adapt per group of equal rate (pc_ramp*), removed after it")
 
     def remove(self, ids) -> None:
         """Stop ramping ``ids`` (their radius stays where it is)."""
@@ -111,13 +114,13 @@ class GrowthRamp:
         for g in range(len(g_rate)):
             name = f"pc_ramp{g}"
             for cmd in id_group_commands(name, ids[labels == g]):
-                self.e.command(cmd)
+                self.e.command(cmd, record=False)
             q, te = float(g_rate[g]), float(g_span[g])
             # s(t) = 1 + q (t - now) until the group's ramp or the run ends, then constant
             self.e.command(f"variable {name} equal 1.0+{q!r}*ternary(time-{now!r}<{te!r},"
-                           f"time-{now!r},{te!r})")
+                           f"time-{now!r},{te!r})", record=False)
             self.e.command(f"fix {name} {name} adapt 1 atom diameter v_{name} "
-                           f"scale yes mass no reset no")
+                           f"scale yes mass no reset no", record=False)
         self._groups = len(g_rate)
         self.e.mark_dirty()      # the fixes act from the next setup on: 'pre yes'
 
@@ -126,8 +129,8 @@ class GrowthRamp:
         deleted crashed LAMMPS, and every run defines its own); ramps that have ended get
         their exact final radii and are dropped."""
         for g in range(self._groups):
-            self.e.command(f"unfix pc_ramp{g}")
-            self.e.command(f"group pc_ramp{g} delete")
+            self.e.command(f"unfix pc_ramp{g}", record=False)
+            self.e.command(f"group pc_ramp{g} delete", record=False)
         self._groups = 0
         if not self.active:
             return
@@ -150,6 +153,8 @@ class Halt:
         unbalanced-force ratio of particles ``ids`` is below ``ratio_below`` and none of them
         without a pair contact moves faster than ``speed_below`` [m/s]."""
         self.clear()
+        self.e.record("until the halt rule is cleared, particles of pc_hold without a pair "
+                      "contact are brought to rest before every run (velocity pc_free set 0 0 0)")
         for cmd in id_group_commands("pc_hold", ids):
             self.e.command(cmd)
         for cmd in (
@@ -194,7 +199,7 @@ class Halt:
         place in its cage is static); left flying, it bounced for tens of thousands of steps
         with the rest of the neighbourhood long static."""
         if self.active and self._settled_once:
-            self.e.command("velocity pc_free set 0.0 0.0 0.0")
+            self.e.command("velocity pc_free set 0.0 0.0 0.0", record=False)
         self._settled_once = self.active
 
     def clear(self) -> None:

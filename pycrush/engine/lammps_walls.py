@@ -32,8 +32,7 @@ class LammpsWalls:
         return float(self.lmp.extract_variable(name))
 
     def _set_variable(self, name: str, value: float) -> None:
-        if self._input is not None:
-            self._input.write(f"# pycrush: variable {name} = {value!r}\n")
+        self.record(f"variable {name} = {value!r}")
         self.lmp.set_internal_variable(name, float(value))
 
     def wall_position(self, name: str) -> float:

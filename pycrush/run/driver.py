@@ -208,6 +208,15 @@ class Driver:
         prog = Progress(loading.name, self.progress_enabled and loading.progress is not None,
                         label=self.cfg.run.name)
         prog.start_fraction(loading.coordinate() / max(loading.targets[-1], 1e-300))
+        # the chunks' own LAMMPS output stays out of log.lammps; a line per snapshot goes in
+        engine.quiet_log(True)
+        try:
+            return self._advance(loading, start, ctx, prog)
+        finally:
+            engine.quiet_log(False)
+
+    def _advance(self, loading: Loading, start: int, ctx, prog) -> int:
+        engine = self.engine
         since_progress = 0
         index = len(self.output.rows) - 1
         for k in range(start, len(loading.targets)):
@@ -238,6 +247,9 @@ class Driver:
                     finished = True
                     break
             index = self.snapshot()
+            engine.log_note(f"pycrush: snapshot {index} at step {engine.step}, time "
+                            f"{engine.time:.6g} s, {engine.natoms} particles, "
+                            f"{self.counters['events']} breakage events")
             self.checkpoint(loading.name, index)
             if finished:
                 break

@@ -59,6 +59,11 @@ def test_every_hold_ends_static_on_the_halt_rule(solved):
     assert ch["broken"][first] == 7
 
 
+def test_every_event_is_counted_those_found_during_holds_too(solved):
+    ev, comp = solved["events"], solved["comp"]
+    assert solved["driver"].counters["events"] == len(ev["step"]) == comp["events"][-1]
+
+
 def test_the_plates_stand_still_during_the_holds(solved):
     comp, ch, cfg = solved["comp"], solved["checks"], solved["cfg"]
     holds = ch["hold_time"][ch["hold_steps"] > 0]
