@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/convergence.py [CONFIG] [--seeds 3] [--jobs 2] [--out DIR]
 
 From the default configuration, one variant per parameter and factor: the fragment ramp
-duration (with the quasi-static expansion: its growth increments, its relaxation
-tolerance and its relaxation time limit instead), the breakage check interval and the time-step safety factor, each x 0.5
-and x 2. Every variant is an
+duration (concurrent expansion), or the growth increments, relaxation tolerance and time
+limit (quasi_static), or the hold's ramp steps, halt tolerance, speed guard and step cap
+(static_solve, the default); then the breakage check interval and the time-step safety
+factor, each x 0.5 and x 2 (``--only`` runs some of them). Every variant is an
 ensemble over breakage seeds on the same prepared specimen. For B_r, alpha, the number of
 events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, averaged over
 the loading snapshots per run; the largest difference at one snapshot is shown too, but being
@@ -47,17 +48,23 @@ def lammps_version() -> str:
 
 
 def variants_for(base: dict) -> dict:
-    """The default, and each numerical parameter x 0.5 and x 2: the ramp (concurrent) or the
-    growth increments and the relaxation tolerance (quasi-static), the check interval, the
-    time-step safety factor."""
-    quasi_static = expansion_of(base) == "quasi_static"
+    """The default, and each numerical parameter x 0.5 and x 2: the ramp (concurrent), the
+    growth increments, relaxation tolerance and time limit (quasi_static), or the ramp, the
+    halt tolerance, the speed guard and the step cap (static_solve); then the check interval
+    and the time-step safety factor."""
+    expansion = expansion_of(base)
     v = {"default": {}}
     for factor, tag in ((0.5, "half"), (2.0, "double")):
-        if quasi_static:
+        if expansion == "quasi_static":
             v[f"increments_{tag}"] = {"breakage": {"expansion_increments": f"x{factor}"}}
             v[f"relax_{tag}"] = {"breakage": {"relax_tolerance": f"x{factor}"}}
             # most holds end on the time limit, not the tolerance: vary both
             v[f"relax_max_{tag}"] = {"breakage": {"relax_max_s": f"x{factor}"}}
+        elif expansion == "static_solve":
+            v[f"ramp_{tag}"] = {"breakage": {"hold_ramp_steps": f"x{factor}"}}
+            v[f"tolerance_{tag}"] = {"breakage": {"hold_tolerance": f"x{factor}"}}
+            v[f"speed_{tag}"] = {"breakage": {"hold_speed_m_s": f"x{factor}"}}
+            v[f"cap_{tag}"] = {"breakage": {"hold_max_steps": f"x{factor}"}}
         else:
             v[f"ramp_{tag}"] = {"breakage": {"ramp_duration_s": f"x{factor}"}}
         v[f"check_{tag}"] = {"breakage": {"check_interval_s": f"x{factor}"}}
@@ -71,7 +78,7 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--configuration", type=int, default=None,
                    help="fragments per breakage (a study file: its first value otherwise)")
-    p.add_argument("--expansion", choices=("concurrent", "quasi_static"), default=None,
+    p.add_argument("--expansion", choices=("concurrent", "quasi_static", "static_solve"), default=None,
                    help="[breakage].expansion of the default (else the file's)")
     p.add_argument("--reference-seeds", type=int, default=None,
                    help="seeds of the default (the reference; default: --seeds)")

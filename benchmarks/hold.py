@@ -51,18 +51,20 @@ def hold_metrics(run_dir: Path) -> dict:
     b = cfg["breakage"]
     ch, ev, comp = read_table(h5, "checks"), read_table(h5, "events"), read_table(h5, "compression")
     steps_total = float(comp["step"][-1] - comp["step"][0])
+    # loading steps: each snapshot interval's displacement at the plates' closing speed, at
+    # the time step of its end (the driver lands every interval on its snapshot)
+    rate = 2.0 * cfg["compression"]["plate_speed_m_s"]
+    loading = float(np.sum(np.diff(comp["displacement"]) / (rate * comp["timestep"][1:])))
     if b["expansion"] == "static_solve":
         start = ch["hold_steps"] > 0
-        held = float(ch["hold_steps"].sum())
         on_tol = float(np.mean(ch["hold_end"][start] == 1)) if start.any() else np.nan
+        loading = steps_total - float(ch["hold_steps"].sum())        # counted exactly
     else:
         start = ch["hold_time"] > 0
-        # the former hold counts time, not steps: its steps at the time step of the run's end
-        # (the smallest; an upper bound of the steps it took)
-        held = float(ch["hold_time"].sum() / comp["timestep"][-1]) if "timestep" in comp else np.nan
-        held = min(held, steps_total)
+        # a hold "ends on the tolerance" when no increment of it reached relax_max_s
         on_tol = float(np.mean(ch["relax_time"][start] < b["relax_max_s"] * (1 - 1e-9))) \
             if start.any() else np.nan
+    held = steps_total - loading
     ubr = ch["unbalanced_ratio"][start]
     hold_end = dict(zip(ch["check_time"][start], ch["check_time"][start] + ch["hold_time"][start]))
     # fragments: the hold that made them ended when; re-breaks within a check interval after
@@ -77,7 +79,7 @@ def hold_metrics(run_dir: Path) -> dict:
     dumps = sorted((run_dir / "snapshots").glob("atoms.*.lammpstrj"))
     overlap = _overlaps(read_atom_dump(dumps[-1])) if dumps else np.zeros(0)
     pct = (lambda a, q: float(np.percentile(a, q)) if len(a) else np.nan)
-    return dict(held_steps=held, loading_steps=steps_total - held,
+    return dict(held_steps=held, loading_steps=loading,
                 held_share=held / steps_total if steps_total else np.nan, on_tolerance=on_tol,
                 ubr_median=pct(ubr, 50), ubr_p90=pct(ubr, 90),
                 ratio_median=pct(ev["ratio"], 50), ratio_p90=pct(ev["ratio"], 90),

@@ -98,3 +98,18 @@ def test_no_fragment_breaks_during_its_own_hold(solved):
     assert rebreaks
     assert all(t >= end * (1 - 1e-12) for t, end in rebreaks)
     assert not solved["driver"].warnings
+
+
+def test_the_run_folder_stays_small(solved):
+    """Chunk runs stay out of log.lammps (a line per snapshot goes in instead), and identical
+    runs in a row are recorded once with their count in lammps_input.lmp."""
+    import json
+    d = solved["run_dir"]
+    calls = json.loads((d / "summary.json").read_text())["stages"]["compress"]["run_calls_since_start"]
+    log = (d / "log.lammps").read_text()
+    assert calls > 500
+    assert log.count("Loop time of") < 20 < calls
+    assert log.count("pycrush: snapshot") == len(solved["comp"]["step"]) - 1
+    record = (d / "lammps_input.lmp").read_text()
+    assert "times in a row" in record
+    assert record.count("\nrun ") < calls / 5
