@@ -134,10 +134,12 @@ def test_the_time_step_follows_the_smallest_fragment(tmp_path):
 
 
 @pytest.mark.mpi
-def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path):
+@pytest.mark.parametrize("expansion", ["concurrent", "static_solve"])
+def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion):
     """The hexagonal layer on 2 MPI ranks with verify_decisions: at every check the ranks'
     distributed decision is compared with the assessment of the gathered contacts (what one
-    rank decides); a difference stops the run (DecisionMismatch)."""
+    rank decides); a difference stops the run (DecisionMismatch). With the static solve the
+    ramps, the halt rule and the hold masses run on both ranks too."""
     import os
     import subprocess
     import sys
@@ -148,7 +150,7 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path):
             str(Path(__file__).parent.parent), str(Path(__file__).parent)) +
         "from scenes import HEX_R as R, hex_config, hex_layer, placed_driver\n"
         "from pycrush.engine.lammps import mpi_world\n"
-        "cfg = hex_config(verify_decisions=True)\n"
+        f"cfg = hex_config(verify_decisions=True, expansion={expansion!r})\n"
         "d = placed_driver(cfg, sys.argv[1], *hex_layer(R), engine='lammps')\n"
         "d.comm = mpi_world(); d.rank = d.comm.Get_rank()\n"
         "from pycrush.engine.lammps import LammpsEngine\nd._factory = LammpsEngine\n"
@@ -167,3 +169,7 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path):
     assert sorted(ev["parent_id"][ev_first].tolist()) == list(range(1, 8))
     m0 = read_attrs(h5, "run")["mass_initial"]
     assert np.all(np.abs(comp["mass_total"] - m0) / m0 < 1e-12)
+    if expansion == "static_solve":
+        ch = read_table(h5, "checks")
+        holds = ch["hold_steps"] > 0
+        assert holds.any() and np.all(ch["hold_end"][holds] == 1)
