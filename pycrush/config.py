@@ -156,6 +156,12 @@ class NumericsSection:
     density_scaling: float = _spec(1.0, lo=1.0, hi=1e4,
                                    doc="every mass x this factor (time step grows with its square "
                                        "root; the inertial number too): quasi-static speed-up")
+    mass_scaling_diameter_mm: float = _spec(0.0, lo=0.0,
+                                            doc="while loading, fragments whose mass diameter is "
+                                                "below this get the density that gives them this "
+                                                "diameter's time step (m x (d_s/d)^2; their "
+                                                "physical mass is kept per atom); 0: off. At most "
+                                                "particle_diameter_min_mm")
     omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
                                                   "package; only hertz/history has /omp pair code)")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
@@ -413,6 +419,13 @@ def _check_consistency(cfg: Config) -> None:
             f"[specimen].growth_start_fraction = {s.growth_start_fraction:g}: with void_ratio "
             f"{s.void_ratio:g} the particles would start at solid fraction {phi_start:.2f}; must be <= "
             f"{(0.25 * (1 + s.void_ratio)) ** (1 / 3):.3f} so random placement can succeed")
+    d_s = cfg.numerics.mass_scaling_diameter_mm
+    if d_s > s.particle_diameter_min_mm:
+        # scaled fragments then respond like grains of d_s at true density, so the inertial-
+        # number check below (at the mean grain size) covers them too
+        raise ConfigError(f"[numerics].mass_scaling_diameter_mm = {d_s:g}: must be in "
+                          f"[0, {s.particle_diameter_min_mm:g}] (particle_diameter_min_mm: it "
+                          f"scales fragments only)")
     c = cfg.compression
     # quasi-static loading: inertial number I = strain rate x d x sqrt(rho / p) at the
     # consolidation stress (the lowest stress of the loading) must stay below 1e-2

@@ -23,6 +23,9 @@ PARTICLE_PROPERTIES: dict[str, tuple[str, type]] = {
     "parent": ("i_parent", np.int64),
     "strength": ("d_strength", np.float64),
     "growing": ("i_growing", np.int64),
+    # the physical mass where the inertial mass (LAMMPS' rmass) is scaled for a stable step
+    # ([numerics].mass_scaling_diameter_mm); 0 where they are the same
+    "true_mass": ("d_true_mass", np.float64),
 }
 
 
@@ -38,6 +41,9 @@ class ParticleState:
     generation, parent, growing : (N,) int64     breakage generation (0 = original), parent id
                                                  (0 = none), 1 while a fragment still grows
     strength : (N,) float64                      [Pa] (0 where not assigned)
+    true_mass : (N,) float64                     [kg] the physical mass where ``mass`` (the
+                                                 inertial one) is scaled, else 0: use
+                                                 :attr:`physical_mass`
     """
     id: np.ndarray
     position: np.ndarray
@@ -49,9 +55,20 @@ class ParticleState:
     parent: np.ndarray
     strength: np.ndarray
     growing: np.ndarray
+    true_mass: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.true_mass is None:
+            self.true_mass = np.zeros(len(self.id))
 
     def __len__(self) -> int:
         return len(self.id)
+
+    @property
+    def physical_mass(self) -> np.ndarray:
+        """The particles' physical masses [kg] (what gradations, void ratio and mass
+        conservation use); ``mass`` is the inertial one LAMMPS integrates with."""
+        return np.where(self.true_mass > 0, self.true_mass, self.mass)
 
     @property
     def volume(self) -> np.ndarray:

@@ -140,12 +140,12 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
                                          "contacts", "normal_force_mean", "generation_max",
                                          "particles", *(f"alpha_{f}" for f in FITS))}
     first = read_atom_dump(files[0][0])
-    d0 = mass_diameter(first.mass, density)
+    d0 = mass_diameter(first.physical_mass, density)
     d_min0, d_max0 = float(d0.min()), float(d0.max())
     for k, (atoms_path, contacts_path) in enumerate(files):
         p = read_atom_dump(atoms_path)
         c = read_contacts(contacts_path)
-        d = mass_diameter(p.mass, density)
+        d = mass_diameter(p.physical_mass, density)
         fits = {f: fractal_dimension(d, f, d_initial_min=d_min0) for f in FITS}
         for f, other in fits.items():
             series[f"alpha_{f}"].append(other.alpha)
@@ -162,7 +162,7 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
         series["alpha_d_lo"].append(fit.d_lo)
         series["alpha_d_hi"].append(fit.d_hi)
         series["alpha_points"].append(fit.points)
-        series["breakage_potential"].append(breakage_potential(d, p.mass))
+        series["breakage_potential"].append(breakage_potential(d, p.physical_mass))
         series["p_mean"].append(stress["mean"])
         series["p_volume_weighted"].append(stress["volume_weighted"])
         for i in range(3):
@@ -176,7 +176,7 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
         series["generation_max"].append(int(p.generation.max()) if len(p) else 0)
         series["particles"].append(len(p))
         snaps.append(dict(
-            particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.mass,
+            particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.physical_mass,
                            generation=p.generation,
                            parent=p.parent, position=p.position, velocity=p.velocity),
             contacts=dict(id1=c.id1, id2=c.id2, normal_force=c.normal_force, normal=c.normal,

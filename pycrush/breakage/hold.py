@@ -55,37 +55,37 @@ class StaticHold:
     def __init__(self, hook: "BreakageHook"):
         self.hook = hook
         self.b = hook.b
-        self.true_mass: dict[int, float] = {}   # particles whose mass the hold scaled
+        self.saved: dict[int, float] = {}       # inertial masses before the hold scaled them
         self.scaled_total = 0                   # particle-holds with a scaled mass (tests)
 
     # ------------------------------------------------------------------ masses
     def _scale(self, ctx: StageContext, ids: np.ndarray | None = None) -> None:
-        """Hold masses for ``ids`` (None: every particle), remembering the true ones."""
+        """Hold masses for ``ids`` (None: every particle), from their physical masses; the
+        inertial masses they had are kept to come back, and the physical mass is written to
+        each scaled particle's true_mass (so a parent breaking during the hold hands on its
+        physical mass, not its hold mass)."""
         if not self.b.hold_mass_scaling:
             return
         engine = ctx.engine
         p = engine.particles(ids)
-        true = np.array([self.true_mass.get(int(i), m) for i, m in zip(p.id, p.mass)])
-        scaled = hold_masses(true, self.hook.density, self.hook.radius_min0)
-        change = scaled != true
-        for i, m in zip(p.id[change], true[change]):
-            self.true_mass.setdefault(int(i), float(m))
-        if change.any():
-            engine.set_per_atom(p.id[change], mass=scaled[change])
-            self.scaled_total += int(change.sum())
+        physical = p.physical_mass
+        scaled = np.maximum(hold_masses(physical, self.hook.density, self.hook.radius_min0), p.mass)
+        change = scaled != p.mass
+        if not change.any():
+            return
+        for i, m in zip(p.id[change], p.mass[change]):
+            self.saved.setdefault(int(i), float(m))
+        engine.set_per_atom(p.id[change], mass=scaled[change], true_mass=physical[change])
+        self.scaled_total += int(change.sum())
 
     def _restore(self, ctx: StageContext) -> None:
-        if not self.true_mass:
+        """The inertial masses of before the hold, bit for bit."""
+        if not self.saved:
             return
-        ids = np.fromiter(self.true_mass, np.int64)
-        present = np.isin(ids, ctx.engine.particles(ids).id)   # broken ones are gone
-        ids = ids[present]
-        ctx.engine.set_per_atom(ids, mass=np.array([self.true_mass[int(i)] for i in ids]))
-        self.true_mass = {}
-
-    def mass_of(self, ids, scaled_mass) -> np.ndarray:
-        """True masses of ``ids`` (the engine holds scaled ones during a hold)."""
-        return np.array([self.true_mass.get(int(i), float(m)) for i, m in zip(ids, scaled_mass)])
+        ids = np.fromiter(self.saved, np.int64)
+        ids = ids[np.isin(ids, ctx.engine.particles(ids).id)]   # broken ones are gone
+        ctx.engine.set_per_atom(ids, mass=np.array([self.saved[int(i)] for i in ids]))
+        self.saved = {}
 
     # ------------------------------------------------------------------ the solve
     def _chunk(self, ctx: StageContext, dt: float, check_steps: int, rate: float) -> int:

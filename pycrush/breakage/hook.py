@@ -23,7 +23,7 @@ from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
-from .hold import StaticHold
+from .hold import StaticHold, hold_masses
 from .replacement import contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
@@ -77,6 +77,7 @@ class BreakageHook(Hook):
         self.hold = StaticHold(self)
         self._in_hold = False
         self.neighbor_skin = cfg.numerics.neighbor_skin_fraction * cfg.specimen.d_min
+        self.d_scale = 1e-3 * cfg.numerics.mass_scaling_diameter_mm   # 0: no mass scaling
 
     # ------------------------------------------------------------- strength
     def strengths(self, diameter: np.ndarray) -> np.ndarray:
@@ -94,8 +95,8 @@ class BreakageHook(Hook):
         p = engine.particles()
         engine.set_per_atom(p.id, strength=self.strengths(2 * p.radius))
         self.next_id = int(p.id.max()) + 1
-        self.mass_min = float(p.mass.min())
-        self.mass_total0 = float(p.mass.sum())
+        self.mass_min = float(p.physical_mass.min())
+        self.mass_total0 = float(p.physical_mass.sum())
         self.radius_min0 = self._mass_radius(self.mass_min)
 
     def steps_wanted(self, ctx: StageContext) -> int:
@@ -103,6 +104,15 @@ class BreakageHook(Hook):
         simulated time, so the time step does not change what a check interval means)."""
         due = [self.next_check] + ([self.next_update] if self.growing else [])
         return max(1, math.ceil((min(due) - ctx.time) / ctx.dt - 1e-9))
+
+    def loading_mass(self, mass: np.ndarray) -> np.ndarray:
+        """Inertial masses of new fragments while loading: with [numerics].
+        mass_scaling_diameter_mm = d_s, a fragment of mass diameter d < d_s gets the density
+        rho (d_s / d)^2, which makes its Rayleigh step that of a sphere of d_s; its physical
+        mass is kept per atom (true_mass) for everything but the integration."""
+        if self.d_scale <= 0:
+            return mass
+        return hold_masses(mass, self.density, 0.5 * self.d_scale)
 
     def _mass_radius(self, mass: float) -> float:
         return float((3 * mass / (4 * np.pi * self.density)) ** (1 / 3))
@@ -116,7 +126,8 @@ class BreakageHook(Hook):
         """
         if not self.b.adaptive_timestep:
             return self.radius_min0
-        return self._mass_radius(self.mass_min)
+        # (with mass scaling no particle is below the scaling diameter's step)
+        return max(self._mass_radius(self.mass_min), 0.5 * self.d_scale)
 
     def after_chunk(self, ctx: StageContext, steps: int) -> None:
         now = ctx.time + 1e-9 * ctx.dt        # (a time reached to round-off counts)
@@ -323,20 +334,21 @@ class BreakageHook(Hook):
         # the state at breakage, before the replacement changes the forces
         load = ctx.loading_state()
         parents = engine.particles(ids)          # sorted by id, like ids
-        if self._in_hold:                        # the hold scaled some masses: the true ones
-            parents.mass = self.hold.mass_of(parents.id, parents.mass)
+        # (the physical masses: the inertial ones may be scaled, in a hold or for loading)
         plan = plan_replacement(self.fragments, parents.id, parents.position, parents.radius,
-                                parents.mass, parents.velocity, parents.omega,
+                                parents.physical_mass, parents.velocity, parents.omega,
                                 parents.generation, self.next_id, self.rng)
         self.next_id += len(plan.ids)
         centre, k = ctx.container.fit_inside(parents.position, parents.radius)
         moved = contract_fragments(plan, parents.position, centre, k)
         row["fragments_moved_inside"] = int(moved.sum())
         engine.delete_particles(parents.id)
-        engine.create_particles(plan.ids, plan.position, plan.radius_start, plan.mass,
+        engine.create_particles(plan.ids, plan.position, plan.radius_start,
+                                self.loading_mass(plan.mass),
                                 velocity=plan.velocity, generation=plan.generation,
                                 parent=plan.parent_of, strength=self.strengths(2 * plan.radius_final),
-                                growing=np.ones(len(plan.ids), np.int64))
+                                growing=np.ones(len(plan.ids), np.int64),
+                                true_mass=plan.mass if self.d_scale > 0 else np.zeros(len(plan.ids)))
         engine.set_per_atom(plan.ids, omega=plan.omega)
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
         self._floor = None

@@ -39,7 +39,7 @@ def read_atom_dump(path: str | Path) -> ParticleState:
     data = dict(ts.data)
     # columns are named generation, parent, strength, growing (dumps written before
     # 2026-12-13 used LAMMPS' i_/d_ names: read those too)
-    for name in ("generation", "parent", "strength", "growing"):
+    for name in ("generation", "parent", "strength", "growing", "true_mass"):
         for old in (f"i_{name}", f"d_{name}"):
             if name not in data and old in data:
                 data[name] = data[old]
@@ -56,4 +56,5 @@ def read_atom_dump(path: str | Path) -> ParticleState:
                          velocity=velocity, omega=np.asarray(omega, float),
                          radius=get("radius", float), mass=get("mass", float),
                          generation=get("generation", np.int64), parent=get("parent", np.int64),
-                         strength=get("strength", float), growing=get("growing", np.int64)).sorted()
+                         strength=get("strength", float), growing=get("growing", np.int64),
+                         true_mass=get("true_mass", float)).sorted()

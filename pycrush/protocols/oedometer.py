@@ -97,7 +97,7 @@ class Oedometer(Protocol):
 
     def solid_volume(self, particles) -> float:
         # mass / density, not 4/3 pi r^3: a growing fragment already carries its final mass
-        return float(particles.mass.sum() / self.cfg.simulation_density)
+        return float(particles.physical_mass.sum() / self.cfg.simulation_density)
 
     def snapshot_row(self, ctx, snap) -> dict:
         c, engine = self.container, ctx.engine
@@ -111,7 +111,7 @@ class Oedometer(Protocol):
                     void_ratio=void_ratio(c.volume, self.solid_volume(snap.particles)),
                     particles=len(snap.particles), kinetic_energy=engine.kinetic_energy(),
                     timestep=engine.timestep, wall_time=snap.wall_time,
-                    mass_total=float(snap.particles.mass.sum()), events=ctx.counters["events"])
+                    mass_total=float(snap.particles.physical_mass.sum()), events=ctx.counters["events"])
 
     # ------------------------------------------------------------------ stage 1
     def prepare(self, driver, resume=None) -> None:

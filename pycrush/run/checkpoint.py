@@ -60,7 +60,24 @@ def read_checkpoint(folder: str | Path) -> dict:
         raise CheckpointError(f"{path}: not a pycrush checkpoint ({exc})") from None
     if not (Path(folder) / state.get("restart", "")).is_file():
         raise CheckpointError(f"{folder}: checkpoint restart file {state.get('restart')} is missing")
+    # LAMMPS restores fix pc_state's values only into a fix with the same columns: a restart
+    # with other columns came back as garbage ("Lost atoms: original 223 current 175" for 139)
+    written = state.get("per_atom", list(LEGACY_PER_ATOM))
+    if written != per_atom_columns():
+        raise CheckpointError(f"{folder}: checkpoint written with per-atom values {' '.join(written)}; "
+                              f"this pycrush keeps {' '.join(per_atom_columns())}: prepare the "
+                              f"specimen (or the run) again")
     return state
+
+
+# the per-atom values of checkpoints written before true_mass was kept (2026-12-17)
+LEGACY_PER_ATOM = ("i_generation", "i_parent", "d_strength", "i_growing")
+
+
+def per_atom_columns() -> list[str]:
+    """The columns of fix pc_state this pycrush writes and reads (recorded in checkpoints)."""
+    from ..state import PARTICLE_PROPERTIES
+    return [name for name, _ in PARTICLE_PROPERTIES.values()]
 
 
 def run_is_complete(folder: str | Path) -> bool:

@@ -25,7 +25,8 @@ from ..io.atomic import write_text
 from ..io.store import write_results
 from ..mechanics import rayleigh_timestep
 from ..progress import Progress
-from .checkpoint import CheckpointError, read_checkpoint, restart_name, to_json, write_checkpoint
+from .checkpoint import (CheckpointError, per_atom_columns, read_checkpoint, restart_name, to_json,
+                         write_checkpoint)
 from .guards import GuardsHook, RunFailed  # noqa: F401 - RunFailed is part of the API
 from .hooks import EnergyBook, Hook, Snapshot, StageContext
 from .output import OutputHook
@@ -288,7 +289,8 @@ class Driver:
         restart = restart_name(stage, snapshot)
         engine.write_restart(self.run_dir / restart)
         loading = stage in self.protocol.loading_stages
-        state = dict(stage=stage, snapshot=snapshot, restart=restart, dt=engine.timestep,
+        state = dict(stage=stage, snapshot=snapshot, restart=restart, per_atom=per_atom_columns(),
+                     dt=engine.timestep,
                      time=engine.time, step=engine.step, walls=engine.wall_state(),
                      simulation_density=self.cfg.simulation_density,
                      protocol=self.protocol.get_state(),
@@ -325,7 +327,7 @@ class Driver:
                                       f"has {self.cfg.simulation_density:g} ([numerics]."
                                       f"density_scaling changed during a loading stage)")
             p = self.engine.particles()
-            self.engine.set_per_atom(p.id, mass=p.mass * ratio)
+            self.engine.set_per_atom(p.id, mass=p.mass * ratio, true_mass=p.true_mass * ratio)
             self.protocol.rescale_mass(ratio)
         if self.is_root and not resuming:
             write_text(self.run_dir / "specimen.json", json.dumps(

@@ -129,5 +129,5 @@ def test_dumps_carry_the_global_step_and_plain_column_names(tmp_path):
         lines = (tmp_path / "snapshots" / f"atoms.{k:04d}.lammpstrj").read_text().splitlines()
         assert lines[0] == "ITEM: TIMESTEP" and int(lines[1]) == step
         header = next(l for l in lines if l.startswith("ITEM: ATOMS")).split()[2:]
-        assert header[-4:] == ["generation", "parent", "strength", "growing"]
+        assert header[-5:] == ["generation", "parent", "strength", "growing", "true_mass"]
     assert steps[-1] > steps[1] > 0 and len(set(steps)) == len(steps)

@@ -317,3 +317,54 @@ def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path)
     rho = cfg.simulation_density
     assert np.allclose(p.radius, (3 * p.mass / (4 * np.pi * rho)) ** (1 / 3), rtol=1e-12)
     assert d.atom_steps == trace.engine.atom_steps > 0
+
+
+def test_loading_mass_scaling_keeps_physical_masses_and_the_step(tmp_path):
+    """[numerics].mass_scaling_diameter_mm = d_s: a fragment of mass diameter d < d_s
+    integrates with m (d_s / d)^2, its physical mass kept per atom; the time step never
+    falls below the scaling diameter's; physical mass is conserved; the dumps carry it."""
+    from pycrush.io.dumps import read_atom_dump
+    d_s = 1.0
+    cfg = config(numerics={"mass_scaling_diameter_mm": d_s},
+                 compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
+                              "snapshot_interval_mm": 0.2},
+                 breakage={"enabled": True, "configuration": 9, "check_interval_s": 3.2e-6,
+                           "ramp_duration_s": 1.28e-4, "ramp_update_interval_s": 6.4e-6,
+                           "comminution_limit": 0.1, "expansion": "concurrent"})
+    trace = Trace()       # (9 fragments of a 2 mm grain: 0.26, 0.75 and 1.16 mm)
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K, hooks=[trace])
+    d.run()
+    p = trace.engine.particles()
+    rho = cfg.simulation_density
+    physical = p.physical_mass
+    diameter = (6 * physical / (np.pi * rho)) ** (1 / 3)
+    small = diameter < d_s * 1e-3
+    assert small.any() and (~small).any()
+    assert np.allclose(p.mass[small], physical[small] * (d_s * 1e-3 / diameter[small]) ** 2, rtol=1e-12)
+    assert np.all(p.mass[~small] == physical[~small])
+    comp = read_table(tmp_path / "results.h5", "compression")
+    m0 = comp["mass_total"][0]
+    assert np.all(np.abs(comp["mass_total"] - m0) <= 1e-12 * m0)
+    # the step is that of the scaling diameter, not of the 0.26 mm fragments
+    assert physical.min() < rho * np.pi / 6 * (0.5 * d_s * 1e-3) ** 3
+    assert d.hook("breakage").radius_min(None) == 0.5e-3 * d_s
+    last = read_atom_dump(sorted((tmp_path / "snapshots").glob("atoms.*"))[-1])
+    assert np.allclose(last.physical_mass.sum(), m0, rtol=1e-9)
+
+
+def test_mass_scaling_diameter_above_the_smallest_grain_is_refused():
+    from pycrush.config import ConfigError
+    with pytest.raises(ConfigError, match=r"\[numerics\]\.mass_scaling_diameter_mm = 2: must be in \[0, 1\]"):
+        config(numerics={"mass_scaling_diameter_mm": 2.0})
+
+
+def test_a_checkpoint_with_other_per_atom_columns_is_refused_in_one_line(tmp_path):
+    """LAMMPS restores fix pc_state only into the same columns: a checkpoint of an older
+    pycrush (without true_mass) must be refused, not read as garbage."""
+    from pycrush.run.checkpoint import CheckpointError, read_checkpoint
+    (tmp_path / "checkpoint.compress.0001.restart").write_bytes(b"")
+    (tmp_path / "checkpoint.json").write_text(json.dumps({"restart": "checkpoint.compress.0001.restart",
+                                                          "stage": "compress"}))
+    with pytest.raises(CheckpointError, match="per-atom values i_generation i_parent d_strength "
+                                              "i_growing; this pycrush keeps .* d_true_mass"):
+        read_checkpoint(tmp_path)
