@@ -1,4 +1,5 @@
-"""The held expansion as a static solve (``[breakage].expansion = "static_solve"``).
+"""The held expansions: the static solve (``[breakage].expansion = "static_solve"``, the
+default) and, at the end, the former incremental hold (``"quasi_static"``).
 
 While the plates are held, the growth of new fragments and the relaxation after it are a
 numerical solve for the static state the fragments reach inside their neighbourhood, not
@@ -32,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..run.hooks import StageContext
+from .replacement import ramp_radius
 
 if TYPE_CHECKING:
     from .hook import BreakageHook
@@ -191,3 +193,68 @@ class StaticHold:
         touching = np.isin(c.id1, ids) | np.isin(c.id2, ids)
         members = np.union1d(ids, np.concatenate([c.id1[touching], c.id2[touching]]))
         return members[members > 0]
+
+
+class IncrementalHold:
+    """The former held expansion (``expansion = "quasi_static"``): increments of radius set
+    from Python, each relaxed by chunks of runs until the unbalanced ratio, gathered into
+    Python, is below relax_tolerance or relax_max_s has passed (most increments ended on the
+    time limit). Kept to compare with the static solve (benchmarks/hold.py)."""
+
+    def __init__(self, hook: "BreakageHook"):
+        self.hook = hook
+        self.b = hook.b
+
+    def solve(self, ctx: StageContext) -> None:
+        """The paper's "internal cycle": the walls are held while the new fragments grow to
+        their final radii in expansion_increments equal steps of radius, each followed by
+        relaxation cycles until the mean unbalanced force of the fragments and the particles
+        touching them is below relax_tolerance x their mean contact force (or relax_max_s has
+        passed); then the walls go on as before. The fragments cannot break meanwhile."""
+        engine, b, hook = ctx.engine, self.b, self.hook
+        held = {w: engine.wall_velocity(w) for w in ctx.container.walls}
+        for w in held:
+            engine.set_wall_velocity(w, 0.0)
+        # the new fragments set a smaller stable step: use it from now on
+        dt = min(ctx.dt, ctx.stable_timestep(hook.radius_min(ctx)))
+        if dt < ctx.dt:
+            engine.set_timestep(dt)
+        chunk = max(1, math.ceil(b.ramp_update_interval_s / dt))
+        batches = list(hook.growing)
+        ids = np.concatenate([batch["ids"] for batch in batches])
+        t0, ratios, relax = ctx.time, [], 0.0
+        for k in range(1, b.expansion_increments + 1):
+            radii = np.concatenate([ramp_radius(bt["r0"], bt["r1"], k, b.expansion_increments)
+                                    for bt in batches])
+            engine.set_per_atom(ids, radius=radii)
+            t_relax, ratio = ctx.time, np.inf
+            while ctx.time - t_relax < b.relax_max_s and ratio >= b.relax_tolerance:
+                engine.run(chunk)
+                ratio = self.unbalanced_ratio(ctx, ids)
+            ratios.append(ratio)
+            relax = max(relax, ctx.time - t_relax)
+        for batch in batches:
+            batch["r_set"] = batch["r1"]
+            batch["check"]["relax_time"] = relax
+            batch["check"]["unbalanced_ratio"] = max(ratios)
+            batch["check"]["hold_time"] = ctx.time - t0
+        engine.set_per_atom(ids, growing=np.zeros(len(ids), np.int64))
+        hook.ended += batches
+        hook.growing = []
+        hook._floor = None
+        for w, v in held.items():
+            engine.set_wall_velocity(w, v)
+
+    @staticmethod
+    def unbalanced_ratio(ctx: StageContext, ids) -> float:
+        """Mean |net force| / mean normal contact force over the particles ``ids`` and every
+        particle touching them (PFC's mean unbalanced-force ratio, on that set)."""
+        c = ctx.engine.contacts()
+        touching = np.isin(c.id1, ids) | np.isin(c.id2, ids)
+        members = np.union1d(ids, np.concatenate([c.id1[touching], c.id2[touching]]))
+        members = members[members > 0]
+        f = ctx.engine.forces(members)
+        mean_contact = float(np.mean(c.normal_force[touching])) if touching.any() else 0.0
+        if mean_contact <= 0:
+            return 0.0
+        return float(np.mean(np.linalg.norm(f, axis=1)) / mean_contact)

@@ -23,7 +23,7 @@ from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
-from .hold import StaticHold, hold_masses
+from .hold import IncrementalHold, StaticHold, hold_masses
 from .replacement import contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
@@ -297,7 +297,7 @@ class BreakageHook(Hook):
         self._replace(ctx, *found)
         n = len(found[1][0])
         if self.b.expansion == "quasi_static":
-            self._expand_held(ctx)
+            IncrementalHold(self).solve(ctx)
         elif self.b.expansion == "static_solve":
             self._in_hold = True
             try:
@@ -367,60 +367,6 @@ class BreakageHook(Hook):
                 contact=int(min(other[k], 0)), other_id=int(other[k]), fragments=m,
                 first_fragment_id=int(plan.ids[k * m]), in_hold=int(self._in_hold)))
         return batch
-
-    # ------------------------------------------------------------- quasi-static expansion
-    def _expand_held(self, ctx: StageContext) -> None:
-        """The paper's "internal cycle": the walls are held while the new fragments grow to
-        their final radii in expansion_increments equal steps of radius, each followed by
-        relaxation cycles until the mean unbalanced force of the fragments and the particles
-        touching them is below relax_tolerance x their mean contact force (or relax_max_s has
-        passed); then the walls go on as before. The fragments cannot break meanwhile."""
-        engine, b = ctx.engine, self.b
-        held = {w: engine.wall_velocity(w) for w in ctx.container.walls}
-        for w in held:
-            engine.set_wall_velocity(w, 0.0)
-        # the new fragments set a smaller stable step: use it from now on
-        dt = min(ctx.dt, ctx.stable_timestep(self.radius_min(ctx)))
-        if dt < ctx.dt:
-            engine.set_timestep(dt)
-        chunk = max(1, math.ceil(b.ramp_update_interval_s / dt))
-        batches = list(self.growing)
-        ids = np.concatenate([batch["ids"] for batch in batches])
-        t0, ratios, relax = ctx.time, [], 0.0
-        for k in range(1, b.expansion_increments + 1):
-            radii = np.concatenate([ramp_radius(bt["r0"], bt["r1"], k, b.expansion_increments)
-                                    for bt in batches])
-            engine.set_per_atom(ids, radius=radii)
-            t_relax, ratio = ctx.time, np.inf
-            while ctx.time - t_relax < b.relax_max_s and ratio >= b.relax_tolerance:
-                engine.run(chunk)
-                ratio = self.unbalanced_ratio(ctx, ids)
-            ratios.append(ratio)
-            relax = max(relax, ctx.time - t_relax)
-        for batch in batches:
-            batch["r_set"] = batch["r1"]
-            batch["check"]["relax_time"] = relax
-            batch["check"]["unbalanced_ratio"] = max(ratios)
-            batch["check"]["hold_time"] = ctx.time - t0
-        engine.set_per_atom(ids, growing=np.zeros(len(ids), np.int64))
-        self.ended += batches
-        self.growing = []
-        self._floor = None
-        for w, v in held.items():
-            engine.set_wall_velocity(w, v)
-
-    def unbalanced_ratio(self, ctx: StageContext, ids) -> float:
-        """Mean |net force| / mean normal contact force over the particles ``ids`` and every
-        particle touching them (PFC's mean unbalanced-force ratio, on that set)."""
-        c = ctx.engine.contacts()
-        touching = np.isin(c.id1, ids) | np.isin(c.id2, ids)
-        members = np.union1d(ids, np.concatenate([c.id1[touching], c.id2[touching]]))
-        members = members[members > 0]
-        f = ctx.engine.forces(members)
-        mean_contact = float(np.mean(c.normal_force[touching])) if touching.any() else 0.0
-        if mean_contact <= 0:
-            return 0.0
-        return float(np.mean(np.linalg.norm(f, axis=1)) / mean_contact)
 
     # ------------------------------------------------------------- checkpoints
     def get_state(self) -> dict:
