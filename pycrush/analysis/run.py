@@ -96,16 +96,59 @@ def mass_diameter(mass, density: float) -> np.ndarray:
     return (6.0 * np.asarray(mass, float) / (np.pi * density)) ** (1.0 / 3.0)
 
 
+SERIES = ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo", "alpha_d_hi", "alpha_points",
+          "breakage_potential", "p_mean", "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
+          "fabric_deviator", "coordination_mean", "coordination_mode", "contacts",
+          "normal_force_mean", "generation_max", "particles", *(f"alpha_{f}" for f in FITS))
+
+
 def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "paper") -> Path:
     """Build ``run_dir/analysis.h5`` from the run's files; returns its path. ``alpha_fit``:
-    which points the fractal dimension is fitted to (pycrush.analysis.fractal.FITS)."""
+    which points the fractal dimension is fitted to (pycrush.analysis.fractal.FITS).
+
+    Steps: the run folder is checked (:func:`_open_run`), every snapshot analysed
+    (:func:`_analyse_snapshot`), the whole-run tables made (:func:`_run_tables`), and all of
+    it written at once (:func:`_write_analysis`)."""
     run_dir = Path(run_dir)
     results = run_dir / "results.h5"
+    opened = _open_run(run_dir, results)
+    if isinstance(opened, Path):                  # a single-grain run: its own analysis
+        return opened
+    comp, files, events = opened
+    run_cfg = _run_settings(run_dir)
+    density = run_cfg["density"]
+    prog = Progress("analyze", progress)
+    snaps, series = [], {k: [] for k in SERIES}
+    d0 = mass_diameter(read_atom_dump(files[0][0]).physical_mass, density)
+    d_min0, d_max0 = float(d0.min()), float(d0.max())
+    for k, (atoms_path, contacts_path) in enumerate(files):
+        snaps.append(_analyse_snapshot(read_atom_dump(atoms_path), read_contacts(contacts_path),
+                                       density, d_min0, alpha_fit, series))
+        prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
+    series, tables = _run_tables(snaps, series, comp, events, run_cfg, d_max0)
+    out = run_dir / "analysis.h5"
+    _write_analysis(out, snaps, comp, series, tables, dict(
+        p_y_bilinear=tables["p_y"]["bilinear"], p_y_max_curvature=tables["p_y"]["max_curvature"],
+        d_min_initial=d_min0, d_max_initial=d_max0, events_total=tables["events"]["total"],
+        # the vertical stress at the first breakage (the onset of crushing) [Pa]
+        onset_stress=(float(np.min(events["stress_vertical"]))
+                      if events is not None and len(events["stress_vertical"]) else np.nan),
+        alpha_fit=alpha_fit, run_dir=str(run_dir)))
+    prog.done(f"{len(snaps)} snapshots -> {out}")
+    return out
+
+
+def _open_run(run_dir: Path, results: Path):
+    """(compression table, snapshot files, events or None) of an oedometer run; the path of
+    its analysis for a single-grain run; a one-line AnalysisError for anything else."""
     if not results.is_file():
         raise AnalysisError(f"{run_dir}: no results.h5 - not a pycrush run folder")
     with h5py.File(results, "r") as h5:
         protocol = str(h5["run"].attrs.get("protocol", "oedometer")) if "run" in h5 else "oedometer"
         grains = "grains" in h5
+        has_rows = "compression" in h5 and "index" in h5["compression"]
+        stages = list(h5["stages"].keys()) if "stages" in h5 else []
+        events = {k: h5["events"][k][()] for k in h5["events"]} if "events" in h5 else None
     if protocol == "single_grain":
         if not grains:
             raise AnalysisError(f"{run_dir}: a single-grain run with no grain crushed yet")
@@ -113,9 +156,6 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
         from .grains import analyze_grains
         return analyze_grains(run_dir, results,
                               load_config(run_dir / "config.toml").breakage.reference_diameter)
-    with h5py.File(results, "r") as h5:
-        has_rows = "compression" in h5 and "index" in h5["compression"]
-        stages = list(h5["stages"].keys()) if "stages" in h5 else []
     # in the order they ran (HDF5 lists groups alphabetically)
     order = ("prepare", "consolidate", "compress")
     stages.sort(key=lambda s: order.index(s) if s in order else len(order))
@@ -124,66 +164,58 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
         raise AnalysisError(f"{run_dir}: nothing to analyse - the run holds {done} and no "
                             f"compression snapshot (stopped before compression, or failed; "
                             f"see its log.lammps and summary.json)")
-    comp = read_table(results, "compression")
     files = snapshot_files(run_dir)
     if not files:
         raise AnalysisError(f"{run_dir}: no snapshots to analyse")
-    with h5py.File(results, "r") as h5:
-        events = {k: h5["events"][k][()] for k in h5["events"]} if "events" in h5 else None
-    run_cfg = _run_settings(run_dir)
-    density = run_cfg["density"]
-    prog = Progress("analyze", progress)
-    snaps, series = [], {k: [] for k in ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo",
-                                         "alpha_d_hi", "alpha_points", "breakage_potential", "p_mean",
-                                         "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
-                                         "fabric_deviator", "coordination_mean", "coordination_mode",
-                                         "contacts", "normal_force_mean", "generation_max",
-                                         "particles", *(f"alpha_{f}" for f in FITS))}
-    first = read_atom_dump(files[0][0])
-    d0 = mass_diameter(first.physical_mass, density)
-    d_min0, d_max0 = float(d0.min()), float(d0.max())
-    for k, (atoms_path, contacts_path) in enumerate(files):
-        p = read_atom_dump(atoms_path)
-        c = read_contacts(contacts_path)
-        d = mass_diameter(p.physical_mass, density)
-        fits = {f: fractal_dimension(d, f, d_initial_min=d_min0) for f in FITS}
-        for f, other in fits.items():
-            series[f"alpha_{f}"].append(other.alpha)
-        fit = fits[alpha_fit]
-        stress = mean_particle_stress(p, c)
-        fab = fabric_of(c)
-        z = coordination_numbers(p.id, c)
-        fx, fpdf, _ = force_pdf(c.normal_force[c.id2 >= 0]) if np.any(c.id2 >= 0) else (np.zeros(0), np.zeros(0), None)
-        zx, zpdf = coordination_pdf(z)
-        th, share, mf = rose(c)
-        series["alpha"].append(fit.alpha)
-        series["alpha_r2"].append(fit.r2)
-        series["alpha_log10_k"].append(fit.log10_k)
-        series["alpha_d_lo"].append(fit.d_lo)
-        series["alpha_d_hi"].append(fit.d_hi)
-        series["alpha_points"].append(fit.points)
-        series["breakage_potential"].append(breakage_potential(d, p.physical_mass))
-        series["p_mean"].append(stress["mean"])
-        series["p_volume_weighted"].append(stress["volume_weighted"])
-        for i in range(3):
-            series[f"fabric_{i + 1}"].append(fab["principal"][i])
-        series["fabric_deviator"].append(fab["deviator"])
-        series["coordination_mean"].append(float(z.mean()))
-        series["coordination_mode"].append(int(np.argmax(zpdf)) if len(zpdf) else 0)
-        pair = c.id2 >= 0
-        series["contacts"].append(int(pair.sum()))
-        series["normal_force_mean"].append(float(c.normal_force[pair].mean()) if pair.any() else np.nan)
-        series["generation_max"].append(int(p.generation.max()) if len(p) else 0)
-        series["particles"].append(len(p))
-        snaps.append(dict(
-            particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.physical_mass,
-                           generation=p.generation,
-                           parent=p.parent, position=p.position, velocity=p.velocity),
-            contacts=dict(id1=c.id1, id2=c.id2, normal_force=c.normal_force, normal=c.normal,
-                          point=c.point, branch=c.point - p.position[np.searchsorted(p.id, c.id1)]),
-            extra=dict(force_pdf_x=fx, force_pdf=fpdf, coordination=zx, coordination_pdf=zpdf,
-                       rose_theta=th, rose_share=share, rose_mean_force=mf)))
-        prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
+    return read_table(results, "compression"), files, events
+
+
+def _analyse_snapshot(p, c, density: float, d_min0: float, alpha_fit: str, series: dict) -> dict:
+    """One snapshot: its row of every series (appended to ``series``) and its per-particle,
+    per-contact and distribution arrays (returned)."""
+    d = mass_diameter(p.physical_mass, density)
+    fits = {f: fractal_dimension(d, f, d_initial_min=d_min0) for f in FITS}
+    for f, other in fits.items():
+        series[f"alpha_{f}"].append(other.alpha)
+    fit = fits[alpha_fit]
+    stress = mean_particle_stress(p, c)
+    fab = fabric_of(c)
+    z = coordination_numbers(p.id, c)
+    fx, fpdf, _ = force_pdf(c.normal_force[c.id2 >= 0]) if np.any(c.id2 >= 0) else (np.zeros(0), np.zeros(0), None)
+    zx, zpdf = coordination_pdf(z)
+    th, share, mf = rose(c)
+    series["alpha"].append(fit.alpha)
+    series["alpha_r2"].append(fit.r2)
+    series["alpha_log10_k"].append(fit.log10_k)
+    series["alpha_d_lo"].append(fit.d_lo)
+    series["alpha_d_hi"].append(fit.d_hi)
+    series["alpha_points"].append(fit.points)
+    series["breakage_potential"].append(breakage_potential(d, p.physical_mass))
+    series["p_mean"].append(stress["mean"])
+    series["p_volume_weighted"].append(stress["volume_weighted"])
+    for i in range(3):
+        series[f"fabric_{i + 1}"].append(fab["principal"][i])
+    series["fabric_deviator"].append(fab["deviator"])
+    series["coordination_mean"].append(float(z.mean()))
+    series["coordination_mode"].append(int(np.argmax(zpdf)) if len(zpdf) else 0)
+    pair = c.id2 >= 0
+    series["contacts"].append(int(pair.sum()))
+    series["normal_force_mean"].append(float(c.normal_force[pair].mean()) if pair.any() else np.nan)
+    series["generation_max"].append(int(p.generation.max()) if len(p) else 0)
+    series["particles"].append(len(p))
+    return dict(
+        particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.physical_mass,
+                       generation=p.generation, parent=p.parent, position=p.position,
+                       velocity=p.velocity),
+        contacts=dict(id1=c.id1, id2=c.id2, normal_force=c.normal_force, normal=c.normal,
+                      point=c.point, branch=c.point - p.position[np.searchsorted(p.id, c.id1)]),
+        extra=dict(force_pdf_x=fx, force_pdf=fpdf, coordination=zx, coordination_pdf=zpdf,
+                   rose_theta=th, rose_share=share, rose_mean_force=mf))
+
+
+def _run_tables(snaps, series, comp, events, run_cfg, d_max0):
+    """The series as arrays (with B_r and the global rows), and the whole-run tables:
+    gradations, generations, events per generation, p_y."""
     n = len(snaps)
     bp = np.array(series["breakage_potential"])
     series = {k: np.array(v) for k, v in series.items()}
@@ -192,17 +224,21 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
         series[key] = np.asarray(comp[key][:n])
     d_smallest = min(float(np.min(s["particles"]["diameter"])) for s in snaps)
     sizes = size_grid(0.9 * d_smallest, 1.1 * d_max0)
-    grad_n = np.array([number_exceeding(s["particles"]["diameter"], sizes) for s in snaps])
-    grad_m = np.array([fraction_finer(s["particles"]["diameter"], s["particles"]["mass"], sizes)
-                       for s in snaps])
     last = snaps[-1]["particles"]
-    gens = generation_table(last["generation"], last["mass"])
-    ev = event_table(events["generation"] if events is not None else [])
     # the start of loading (the consolidation point) is not part of the compression line
     loading = series["stress_vertical"] > (1 + run_cfg["tolerance"]) * run_cfg["consolidation_stress"]
-    py = {m: yield_stress(series["stress_vertical"][loading], series["void_ratio"][loading], m)
-          for m in ("bilinear", "max_curvature")}
-    out = run_dir / "analysis.h5"
+    return series, dict(
+        sizes=sizes,
+        number_exceeding=np.array([number_exceeding(s["particles"]["diameter"], sizes) for s in snaps]),
+        fraction_finer=np.array([fraction_finer(s["particles"]["diameter"], s["particles"]["mass"], sizes)
+                                 for s in snaps]),
+        generations=generation_table(last["generation"], last["mass"]),
+        events=event_table(events["generation"] if events is not None else []),
+        p_y={m: yield_stress(series["stress_vertical"][loading], series["void_ratio"][loading], m)
+             for m in ("bilinear", "max_curvature")})
+
+
+def _write_analysis(out: Path, snaps, comp, series, tables, attrs) -> None:
     with atomic_path(out) as tmp:
         with h5py.File(tmp, "w") as h5:
             def put(group, name, values):
@@ -222,28 +258,16 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
             for name, v in series.items():
                 put(gs, name, v)
             gg = h5.create_group("gradation")
-            put(gg, "sizes", sizes)
-            put(gg, "number_exceeding", grad_n)
-            put(gg, "fraction_finer", grad_m)
+            for name in ("sizes", "number_exceeding", "fraction_finer"):
+                put(gg, name, tables[name])
             gt = h5.create_group("generations")
-            for name, v in gens.items():
+            for name, v in tables["generations"].items():
                 put(gt, name, v)
             ge = h5.create_group("events_per_generation")
-            put(ge, "generation", ev["generation"])
-            put(ge, "events", ev["events"])
-            h5.attrs["p_y_bilinear"] = py["bilinear"]
-            h5.attrs["p_y_max_curvature"] = py["max_curvature"]
-            h5.attrs["d_min_initial"] = d_min0
-            h5.attrs["d_max_initial"] = d_max0
-            h5.attrs["events_total"] = ev["total"]
-            # the vertical stress at the first breakage (the onset of crushing) [Pa]
-            h5.attrs["onset_stress"] = (float(np.min(events["stress_vertical"]))
-                                        if events is not None and len(events["stress_vertical"])
-                                        else np.nan)
-            h5.attrs["alpha_fit"] = alpha_fit
-            h5.attrs["run_dir"] = str(run_dir)
-    prog.done(f"{n} snapshots -> {out}")
-    return out
+            put(ge, "generation", tables["events"]["generation"])
+            put(ge, "events", tables["events"]["events"])
+            for key, value in attrs.items():
+                h5.attrs[key] = value
 
 
 def load_analysis(path: str | Path) -> dict:
