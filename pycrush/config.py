@@ -520,6 +520,12 @@ def config_from_dict(data: dict[str, Any], source: str = "") -> Config:
         notes += (f"[numerics].timestep_safety = {sections['numerics'].timestep_safety:g} is above "
                   f"{SAFETY_ACCURATE:g}: stable, but on the small sample 0.5 gave a 20-40 % softer "
                   f"response at MPa stresses before any grain broke (docs/speed-and-accuracy.md)",)
+    given = data.get("breakage", {})
+    if given and "enabled" not in given and not sections["breakage"].enabled:
+        # a study turns breakage on by itself: a study file copied into a single run would
+        # otherwise silently stop crushing
+        notes += (f"[breakage] sets {', '.join(sorted(given))} but not enabled = true: no particle "
+                  f"will break in this run (add [breakage] enabled = true to crush)",)
     cfg = Config(**sections, source=str(source), notes=notes)
     _check_consistency(cfg)
     return cfg

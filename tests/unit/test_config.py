@@ -168,3 +168,11 @@ def test_default_expansion_is_the_papers_held_one_and_fast_keeps_the_concurrent_
     assert config_from_dict({"run": {"preset": "fast"}}).breakage.expansion == "concurrent"
     assert config_from_dict({"run": {"preset": "fast"},
                              "breakage": {"expansion": "quasi_static"}}).breakage.expansion == "quasi_static"
+
+
+def test_breakage_keys_without_enabled_are_noted_not_silently_ignored():
+    cfg = config_from_dict({"breakage": {"configuration": 9, "comminution_limit": 0.25}})
+    assert not cfg.breakage.enabled
+    assert any("not enabled = true: no particle will break" in n for n in cfg.notes)
+    quiet = config_from_dict({"breakage": {"enabled": False, "configuration": 9}})
+    assert not any("no particle will break" in n for n in quiet.notes)     # said explicitly
