@@ -125,6 +125,10 @@ class CompressionSection:
     plate_speed_m_s: float = _spec(0.01, lo=0.0, lo_open=True, doc="speed of EACH plate; they close at twice this")
     displacement_mm: float = _spec(3.75, lo=0.0, lo_open=True, doc="total change of specimen height")
     snapshot_interval_mm: float = _spec(0.375, lo=0.0, lo_open=True)
+    record_interval_mm: float = _spec(0.01, lo=0.0, lo_open=True,
+                                      doc="plate displacement between rows of the dense compression "
+                                          "record (results.h5:/record: stresses, height, void ratio; "
+                                          "no dumps)")
     chunk_steps: int = _spec(500, lo=1, doc="steps between progress updates (and chunks without breakage)")
     reload_at_checkpoint: bool = _spec(True, doc="after each checkpoint continue from the reloaded "
                                                  "restart, so a resumed run follows the same path")

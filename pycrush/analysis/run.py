@@ -13,7 +13,7 @@ Layout of analysis.h5 (SI units; every dataset has a 'unit' attribute):
     /gradation/{sizes, number_exceeding, fraction_finer}   (snapshots x sizes)
     /generations/{generation, number, number_percent, mass_percent}   final snapshot
     /events_per_generation/{generation, events}
-    attrs of /: p_y (bilinear, max_curvature), d_min_initial, d_max_initial, events_total,
+    attrs of /: p_y (bilinear, max_curvature; of the snapshots, and *_record of the dense record), d_min_initial, d_max_initial, events_total,
                 alpha_fit (which fit /series/alpha is; /series/alpha_<fit> holds every fit)
 
 Re-running is idempotent: nothing is read from a previous analysis.h5.
@@ -126,8 +126,10 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
                                        density, d_min0, alpha_fit, series))
         prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
     series, tables = _run_tables(snaps, series, comp, events, run_cfg, d_max0)
+    py_record = _record_yield_stress(results, run_cfg)
     out = run_dir / "analysis.h5"
     _write_analysis(out, snaps, comp, series, tables, dict(
+        p_y_bilinear_record=py_record["bilinear"], p_y_max_curvature_record=py_record["max_curvature"],
         p_y_bilinear=tables["p_y"]["bilinear"], p_y_max_curvature=tables["p_y"]["max_curvature"],
         d_min_initial=d_min0, d_max_initial=d_max0, events_total=tables["events"]["total"],
         # the vertical stress at the first breakage (the onset of crushing) [Pa]
@@ -136,6 +138,17 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
         alpha_fit=alpha_fit, run_dir=str(run_dir)))
     prog.done(f"{len(snaps)} snapshots -> {out}")
     return out
+
+
+def _record_yield_stress(results: Path, run_cfg: dict) -> dict:
+    """p_y from the dense compression record (results.h5:/record), nan without one."""
+    with h5py.File(results, "r") as h5:
+        if "record" not in h5:
+            return dict(bilinear=np.nan, max_curvature=np.nan)
+    rec = read_table(results, "record")
+    loading = rec["stress_vertical"] > (1 + run_cfg["tolerance"]) * run_cfg["consolidation_stress"]
+    return {m: yield_stress(rec["stress_vertical"][loading], rec["void_ratio"][loading], m)
+            for m in ("bilinear", "max_curvature")}
 
 
 def _open_run(run_dir: Path, results: Path):

@@ -91,6 +91,11 @@ class Oedometer(Protocol):
         c = self.container
         return (self.z_top0 - c.z_top) + (c.z_bottom - self.z_bottom0)
 
+    def hooks(self) -> list:
+        """The dense compression record (pycrush/protocols/record.py)."""
+        from .record import CompressionRecord
+        return [CompressionRecord(self)]
+
     def loading_state(self) -> dict:
         return dict(displacement=self.displacement(),
                     stress_vertical=float(np.mean(self.container.plate_stresses())))

@@ -368,3 +368,22 @@ def test_a_checkpoint_with_other_per_atom_columns_is_refused_in_one_line(tmp_pat
     with pytest.raises(CheckpointError, match="per-atom values i_generation i_parent d_strength "
                                               "i_growing; this pycrush keeps .* d_true_mass"):
         read_checkpoint(tmp_path)
+
+
+def test_the_dense_compression_record_agrees_with_the_snapshots(tmp_path):
+    """results.h5:/record holds a row every record_interval_mm of displacement and one at
+    every snapshot; at the snapshots its values are the compression table's, bit for bit."""
+    cfg = config(compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
+                              "snapshot_interval_mm": 0.2, "record_interval_mm": 0.01})
+    d = placed_driver(cfg, tmp_path, *square_layer(3, R), stiffness=K)
+    d.run()
+    rec = read_table(tmp_path / "results.h5", "record")
+    comp = read_table(tmp_path / "results.h5", "compression")
+    at = rec["snapshot"] >= 0
+    assert np.array_equal(rec["snapshot"][at], comp["index"])
+    for key in ("step", "displacement", "height", "stress_vertical", "stress_side", "void_ratio"):
+        assert np.array_equal(rec[key][at], comp[key]), key
+    between = rec["displacement"][~at]
+    assert len(between) >= 0.8 / 0.01 - 1                      # one row per 0.01 mm at least
+    assert np.all(np.diff(rec["displacement"]) >= 0)
+    assert np.max(np.diff(rec["displacement"])) < 2 * 0.01e-3   # no gap beyond one chunk
