@@ -129,7 +129,7 @@ class CompressionSection:
                                       doc="plate displacement between rows of the dense compression "
                                           "record (results.h5:/record: stresses, height, void ratio; "
                                           "no dumps)")
-    chunk_steps: int = _spec(500, lo=1, doc="steps between progress updates (and chunks without breakage)")
+    chunk_steps: int = _spec(500, lo=1, doc="longest chunk of steps between hooks (guards, progress)")
     reload_at_checkpoint: bool = _spec(True, doc="after each checkpoint continue from the reloaded "
                                                  "restart, so a resumed run follows the same path")
 

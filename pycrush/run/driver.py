@@ -232,7 +232,8 @@ class Driver:
                 # a time step that lands the coordinate exactly on the target
                 self.set_timestep(rem / (loading.rate * n_steps))
                 wanted = [w for w in (h.steps_wanted(ctx) for h in self.hooks) if w is not None]
-                steps = min(min(wanted) if wanted else loading.chunk_steps, n_steps)
+                # never longer than chunk_steps: the guards sample the walls' work per chunk
+                steps = min(min(wanted + [loading.chunk_steps]), n_steps)
                 before = engine.atom_steps
                 engine.run(steps)
                 for h in self.hooks:
