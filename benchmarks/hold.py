@@ -136,7 +136,7 @@ def render(summary: dict, args, base: dict) -> str:
     names = list(summary)
     ref = names[0]
     machine = f"{platform.machine()}, {platform.processor() or platform.system()}"
-    lines = [f"# The held expansion: static solve against the former hold",
+    lines = ["# The held expansion: static solve against the former hold",
              "",
              f"`benchmarks/hold.py` on {datetime.date.today()}, {machine}; "
              f"`{args.config}`, {args.configuration} fragments, breakage seeds 1-{args.seeds} on "

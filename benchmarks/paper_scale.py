@@ -1,7 +1,7 @@
 """The paper's specimen at the default: what a run costs, and where the time goes.
 
     .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1]
-                                               [--jobs 1] [--out DIR] [--doc]
+                                               [--out DIR] [--doc]
 
 From one prepared specimen of ``inputs/self_organization.toml`` (845 grains, D 60 x H 15 mm,
 the paper's table), one compression per fragment configuration at the default (breakage
