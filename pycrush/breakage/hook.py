@@ -296,7 +296,9 @@ class BreakageHook(Hook):
             return 0
         self._replace(ctx, *found)
         n = len(found[1][0])
-        if self.b.expansion == "quasi_static":
+        if not ctx.expands_fragments:
+            pass                       # the protocol ends the stage here: nothing to hold
+        elif self.b.expansion == "quasi_static":
             IncrementalHold(self).solve(ctx)
         elif self.b.expansion == "static_solve":
             self._in_hold = True

@@ -38,6 +38,9 @@ class Protocol:
     name = ""
     stages: tuple[str, ...] = ()
     loading_stages: tuple[str, ...] = ()
+    # whether the loading goes on after a breakage, so that fragments must grow back to the
+    # parent's volume (a single-grain test ends its grain's stage at the breakage instead)
+    expands_fragments: bool = True
     checkpoint_after: tuple[str, ...] = ()
     table = "loading"
     snapshot_units: dict[str, str] = {}

@@ -71,6 +71,7 @@ class SingleGrain(Protocol):
     name = "single_grain"
     stages = ("crush",)
     loading_stages = ("crush",)
+    expands_fragments = False   # a grain's stage ends at its breakage: no hold, no ramp needed
     table = "grains"
     snapshot_units = GRAIN_UNITS
 

@@ -131,7 +131,8 @@ class Driver:
             self.ctx = StageContext(engine=self.engine, container=self.container, cfg=self.cfg,
                                     run_dir=self.run_dir, energy=self.energy, warn=self.warn,
                                     loading_state=self.protocol.loading_state,
-                                    counters=self.counters, stable_timestep=self.timestep_for)
+                                    counters=self.counters, stable_timestep=self.timestep_for,
+                                    expands_fragments=self.protocol.expands_fragments)
         return self.ctx
 
     # ------------------------------------------------------------------ run

@@ -76,6 +76,8 @@ class StageContext:
     counters : totals hooks add to (``events``), shown in progress and snapshot rows.
     stable_timestep : ``(radius) -> dt``: the run's stable time step for a sphere of that
                       radius (a hook that runs the engine itself, between chunks, needs it).
+    expands_fragments : False when the protocol ends the stage at a breakage (no held
+                        expansion is needed: a single-grain test).
     """
     engine: "Engine"
     container: "Container"
@@ -86,6 +88,7 @@ class StageContext:
     loading_state: Callable[[], dict]
     counters: dict = field(default_factory=lambda: {"events": 0})
     stable_timestep: Callable[[float], float] | None = None
+    expands_fragments: bool = True
 
     @property
     def step(self) -> int:
