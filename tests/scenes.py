@@ -160,3 +160,25 @@ class Sabotage:
             ctx.engine.set_per_atom(ids, velocity=[[1.0, 0.0, 0.0]])
         else:
             ctx.engine.set_per_atom(ids, velocity=np.full((1, 3), np.nan))
+
+
+class MassTrace:
+    """A hook: after every chunk (so around every hold the breakage hook ran in it), every
+    particle's mass; a particle present at two of these moments must have kept its mass to
+    the last bit (``changed`` lists those that did not, ``compared`` counts the checks)."""
+    name = "mass_trace"
+
+    def __init__(self):
+        self.last, self.changed, self.compared = {}, [], 0
+
+    def __getattr__(self, name):              # every other hook method: the base's no-op
+        from pycrush.run.hooks import Hook
+        return getattr(Hook(), name)
+
+    def after_chunk(self, ctx, steps):
+        p = ctx.engine.particles()
+        now = dict(zip(p.id.tolist(), p.mass.tolist()))
+        common = now.keys() & self.last.keys()
+        self.compared += len(common)
+        self.changed += [i for i in common if now[i] != self.last[i]]
+        self.last = now

@@ -11,27 +11,9 @@ import pytest
 
 from pycrush.io.dumps import read_atom_dump
 from pycrush.io.store import read_attrs, read_table
-from pycrush.run import Hook
-from scenes import HEX_R, hex_config, hex_layer, placed_driver
+from scenes import HEX_R, MassTrace, hex_config, hex_layer, placed_driver
 
 RAMP, CAP = 2000, 50_000
-
-
-class MassTrace(Hook):
-    """After every chunk (so around every hold), every particle's mass: a particle present
-    at two of these moments must have kept its mass to the last bit."""
-    name = "mass_trace"
-
-    def __init__(self):
-        self.last, self.changed, self.compared = {}, [], 0
-
-    def after_chunk(self, ctx, steps):
-        p = ctx.engine.particles()
-        now = dict(zip(p.id.tolist(), p.mass.tolist()))
-        common = now.keys() & self.last.keys()
-        self.compared += len(common)
-        self.changed += [i for i in common if now[i] != self.last[i]]
-        self.last = now
 
 
 @pytest.fixture(scope="module")

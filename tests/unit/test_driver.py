@@ -12,7 +12,7 @@ from pycrush.io.store import read_table
 from pycrush.mechanics import effective_modulus
 from pycrush.run import Hook, RunFailed
 from pycrush.run.driver import Driver
-from scenes import Sabotage, PlacedOedometer, config, fake_factory, placed_driver, square_layer
+from scenes import MassTrace, Sabotage, PlacedOedometer, config, fake_factory, placed_driver, square_layer
 
 R = 1e-3          # grain radius [m]
 K = 1e6           # fake contact stiffness [N/m]
@@ -260,25 +260,6 @@ def test_ignored_sibling_contacts_are_the_same_parents_fragments():
                        owned=np.ones(4, bool))
     assert list(hook._ignored(ends)) == [True, True, False, False]
     assert BreakageHook(_grain_cfg())._ignored(ends) is None        # "count": nothing ignored
-
-
-class MassTrace(Hook):
-    """After every chunk (so after any hold the breakage hook ran in it), the mass of every
-    particle: a particle present before and after must keep its mass to the last bit."""
-    name = "mass_trace"
-
-    def __init__(self):
-        self.last, self.changed, self.compared = {}, [], 0
-
-    def after_chunk(self, ctx, steps):
-        p = ctx.engine.particles()
-        now = dict(zip(p.id.tolist(), p.mass.tolist()))
-        for i, m in now.items():
-            if i in self.last:
-                self.compared += 1
-                if m != self.last[i]:
-                    self.changed.append((i, self.last[i], m))
-        self.last = now
 
 
 def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path):
