@@ -15,7 +15,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import h5py
-import numpy as np
 
 from ..io.atomic import atomic_path
 from .weibull import weibull_fit

@@ -76,7 +76,7 @@ def _run_settings(run_dir: Path) -> dict:
     of pycrush.config, so that folders written by older versions stay readable)."""
     import tomllib
 
-    from ..config import ConsolidationSection, MaterialSection, NumericsSection
+    from ..schema import ConsolidationSection, MaterialSection, NumericsSection
     try:
         data = tomllib.loads((run_dir / "config.toml").read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:

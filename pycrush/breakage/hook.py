@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ..config import Config
+from ..schema import Config
 from ..fragments import load_pattern, study_configuration
 from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext

@@ -25,7 +25,7 @@ def write_contacts(path: str | Path, table: ContactTable, step: int, time: float
     with atomic_path(path) as tmp:
         with open(tmp, "w") as fh:
             fh.write(f"# pycrush contacts step {step} time {time!r}\n")
-            fh.write(f"# units: fn N, n unit vector, p m; id2 -1 bottom -2 top -3 side\n")
+            fh.write("# units: fn N, n unit vector, p m; id2 -1 bottom -2 top -3 side\n")
             fh.write(f"# {HEADER}\n")
             if len(table):
                 np.savetxt(fh, data, fmt=["%d", "%d"] + ["%.10g"] * 7)

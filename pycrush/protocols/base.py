@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..config import Config
+from ..schema import Config
 from ..templates import RenderedInput, render
 from .container import Cylinder
 from .contact_law import contact_law

@@ -7,7 +7,7 @@ law is a pair of templates (particle and wall) and a branch here.
 """
 from __future__ import annotations
 
-from ..config import Config
+from ..schema import Config
 from ..mechanics import hertz_history_coefficients
 
 LAWS = ("hertz/material", "hertz/history")

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import _spec
+from ..schema import _spec
 from ..mechanics import sphere_volume
 from ..progress import Progress
 from ..run.driver import Loading, stable_timestep
@@ -78,7 +78,7 @@ class SingleGrain(Protocol):
     def __init__(self, cfg):
         super().__init__(cfg)
         if not cfg.breakage.enabled:
-            from ..config import ConfigError
+            from ..schema import ConfigError
             raise ConfigError("[breakage].enabled = false: the single_grain protocol measures "
                               "breaking forces; set [breakage] enabled = true")
         s = cfg.specimen

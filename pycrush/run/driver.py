@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Callable
 
 from .. import __version__
-from ..config import Config, to_toml
+from ..schema import Config, to_toml
 from ..io.atomic import write_text
 from ..io.store import write_results
 from ..mechanics import rayleigh_timestep

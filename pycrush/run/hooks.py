@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..config import Config
+    from ..schema import Config
     from ..engine.api import Engine
     from ..protocols.container import Container
     from ..state import ContactTable, ParticleState

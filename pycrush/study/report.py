@@ -18,7 +18,7 @@ import h5py
 import numpy as np
 
 from ..analysis.ensemble import curve_mean_se, difference, mean_se
-from ..analysis.report import HEADLINE_NAMES, _fmt, _table, headline
+from ..analysis.report import HEADLINE_NAMES, _table, headline
 from ..analysis.run import analyze_run, load_analysis
 from ..io.atomic import atomic_path
 from . import claims

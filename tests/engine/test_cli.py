@@ -108,7 +108,6 @@ def test_single_grain_run_and_report(tmp_path, root, capsys):
 def test_two_mpi_ranks_compress_a_placed_layer_like_one(tmp_path):
     """A placed hexagonal layer without breakage, on 1 and 2 ranks: the same snapshots,
     particles and (a regular layer has nothing chaotic to amplify) stresses within 1 %."""
-    import tomli_w
     from pycrush.io.store import read_table
     script = tmp_path / "placed.py"
     script.write_text(

@@ -52,7 +52,7 @@ def test_k0_consolidation_leaves_the_side_wall_where_it_was(tiny_config_path, tm
 
 
 def test_compression_lands_on_its_snapshots_and_e_follows_the_geometry(tiny_run):
-    cfg, run_dir = tiny_run["cfg"], tiny_run["run_dir"]
+    run_dir = tiny_run["run_dir"]
     comp = read_table(run_dir / "results.h5", "compression")
     n = len(comp["index"])
     assert n == 5  # start + every 0.3 mm up to 1.2 mm

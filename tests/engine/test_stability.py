@@ -20,7 +20,7 @@ from pycrush.engine import EngineError
 from pycrush.io.contacts import read_contacts
 from pycrush.io.dumps import read_atom_dump
 from pycrush.io.store import read_table
-from pycrush.run import Hook, RunFailed
+from pycrush.run import RunFailed
 from pycrush.state import WALL_BOTTOM, WALL_SIDE, WALL_TOP
 from scenes import Sabotage, config, hex_layer, jitter, placed_driver, square_layer
 

@@ -1,0 +1,397 @@
+"""Configuration schema: every key of every section, declared once with its type, unit,
+allowed range and default, as frozen dataclasses (SI inside through properties), and the
+validation of one table against it.
+
+This module imports nothing of the package: the protocols declare their own ``Parameters``
+with :func:`_spec` and type against :class:`Config` from here, while :mod:`pycrush.config`
+(reading a TOML file, presets, cross-key checks) sits above both and needs the protocol
+registry to validate ``[protocol]``. Errors are :class:`ConfigError`, one line naming the
+key (``[section].key``) and the allowed values.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+
+class ConfigError(ValueError):
+    """Invalid configuration: the message is one line naming the key and allowed values."""
+
+
+def _spec(default, lo=None, hi=None, choices=None, lo_open=False, hi_open=False, doc=""):
+    return field(default=default, metadata=dict(lo=lo, hi=hi, choices=choices,
+                                                lo_open=lo_open, hi_open=hi_open, doc=doc))
+
+
+@dataclass(frozen=True)
+class RunSection:
+    name: str = _spec("run", doc="label of the run, used in reports")
+    seed: int = _spec(1, lo=0, doc="seed of every random choice (placement, orientation, strength)")
+    output: str = _spec("", doc="run folder; default runs/<name>; relative paths are from the working directory")
+    templates: str = _spec("", doc="folder of the user's own LAMMPS templates; default: the "
+                                   "project's templates/; a relative path is from the "
+                                   "configuration file's folder")
+    preset: str = _spec("", choices=("", "fast"),
+                        doc="'' = every default faithful to the paper; 'fast' = the measured "
+                            "speed/accuracy trade-off of docs/speed-and-accuracy.md (keys set in the "
+                            "file still win)")
+
+
+@dataclass(frozen=True)
+class SpecimenSection:
+    cylinder_diameter_mm: float = _spec(60.0, lo=0.0, lo_open=True)
+    height_mm: float = _spec(15.0, lo=0.0, lo_open=True)
+    particle_diameter_min_mm: float = _spec(2.5, lo=0.0, lo_open=True)
+    particle_diameter_max_mm: float = _spec(5.0, lo=0.0, lo_open=True)
+    size_distribution: str = _spec("uniform_number", choices=("uniform_number",),
+                                   doc="diameters uniform by NUMBER between min and max")
+    void_ratio: float = _spec(0.63, lo=0.35, hi=2.0, lo_open=True,
+                              doc="target after radius expansion; below 0.35 (solid fraction 0.74, "
+                                  "the densest sphere packing) growth cannot reach it without overlap")
+    growth_start_fraction: float = _spec(0.5, lo=0.1, hi=1.0, doc="radii start at this fraction of final")
+    growth_steps: int = _spec(20000, lo=1)
+    relax_steps: int = _spec(10000, lo=0)
+    growth_update_every: int = _spec(50, lo=1, doc="steps between radius updates during growth")
+    friction_during_growth: float = _spec(0.0, lo=0.0, hi=10.0,
+                                          doc="particle friction while radii grow (frictionless gives denser packings)")
+
+    @property
+    def radius(self) -> float:
+        return 0.5e-3 * self.cylinder_diameter_mm
+
+    @property
+    def height(self) -> float:
+        return 1e-3 * self.height_mm
+
+    @property
+    def d_min(self) -> float:
+        return 1e-3 * self.particle_diameter_min_mm
+
+    @property
+    def d_max(self) -> float:
+        return 1e-3 * self.particle_diameter_max_mm
+
+
+@dataclass(frozen=True)
+class MaterialSection:
+    shear_modulus_gpa: float = _spec(3.0, lo=0.0, lo_open=True, doc="contact-model shear modulus G")
+    poisson_ratio: float = _spec(0.3, lo=0.0, hi=0.5, hi_open=True)
+    density_kg_m3: float = _spec(2650.0, lo=0.0, lo_open=True)
+    friction: float = _spec(0.577, lo=0.0, hi=10.0, doc="particle-particle friction coefficient")
+    wall_friction: float = _spec(0.0, lo=0.0, hi=10.0, doc="particle-wall friction (smooth walls by default)")
+    restitution: float = _spec(0.5, lo=0.05, hi=1.0, doc="normal coefficient of restitution (Tsuji damping)")
+
+    @property
+    def shear_modulus(self) -> float:
+        return 1e9 * self.shear_modulus_gpa
+
+    @property
+    def youngs_modulus(self) -> float:
+        return 2.0 * self.shear_modulus * (1.0 + self.poisson_ratio)
+
+
+@dataclass(frozen=True)
+class ConsolidationSection:
+    mode: str = _spec("isotropic", choices=("isotropic", "k0"),
+                      doc="isotropic (the paper): both plates and the side wall's radius are "
+                          "servo-controlled to the target, the radius frozen when loading starts; "
+                          "k0: plates only, the side wall stays where preparation left it")
+    stress_kpa: float = _spec(100.0, lo=0.0, lo_open=True,
+                              doc="target stress on both plates (and, isotropic, on the side wall)")
+    tolerance: float = _spec(0.02, lo=0.0, hi=0.5, lo_open=True, doc="relative stress tolerance")
+    servo_speed_max_m_s: float = _spec(0.05, lo=0.0, lo_open=True, doc="largest plate speed of the servo")
+    servo_gain: float = _spec(0.5, lo=0.0, hi=10.0, lo_open=True,
+                              doc="plate speed = gain * v_max * (sigma - target)/target, clipped to v_max")
+    chunk_steps: int = _spec(200, lo=1)
+    settle_chunks: int = _spec(5, lo=1, doc="consecutive chunks within tolerance that count as settled")
+    kinetic_tolerance: float = _spec(1e-4, lo=0.0, lo_open=True,
+                                     doc="settled also needs the kinetic energy below this x "
+                                         "(target stress x specimen volume)")
+    max_steps: int = _spec(400000, lo=1)
+
+    @property
+    def stress(self) -> float:
+        return 1e3 * self.stress_kpa
+
+
+@dataclass(frozen=True)
+class CompressionSection:
+    plate_speed_m_s: float = _spec(0.01, lo=0.0, lo_open=True, doc="speed of EACH plate; they close at twice this")
+    displacement_mm: float = _spec(3.75, lo=0.0, lo_open=True, doc="total change of specimen height")
+    snapshot_interval_mm: float = _spec(0.375, lo=0.0, lo_open=True)
+    record_interval_mm: float = _spec(0.01, lo=0.0, lo_open=True,
+                                      doc="plate displacement between rows of the dense compression "
+                                          "record (results.h5:/record: stresses, height, void ratio; "
+                                          "no dumps)")
+    chunk_steps: int = _spec(500, lo=1, doc="longest chunk of steps between hooks (guards, progress)")
+    reload_at_checkpoint: bool = _spec(True, doc="after each checkpoint continue from the reloaded "
+                                                 "restart, so a resumed run follows the same path")
+
+    @property
+    def plate_speed(self) -> float:
+        return self.plate_speed_m_s
+
+    @property
+    def displacement(self) -> float:
+        return 1e-3 * self.displacement_mm
+
+    @property
+    def snapshot_interval(self) -> float:
+        return 1e-3 * self.snapshot_interval_mm
+
+
+@dataclass(frozen=True)
+class NumericsSection:
+    timestep_safety: float = _spec(0.2, lo=0.0, hi=1.0, lo_open=True,
+                                   doc="time step = safety x Rayleigh step of the smallest particle")
+    neighbor_skin_fraction: float = _spec(0.1, lo=0.01, hi=1.0, doc="neighbour skin / smallest diameter")
+    thermo_every: int = _spec(1000, lo=1)
+    contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
+                             doc="hertz/material: pair granular, Tsuji damping (faithful); "
+                                 "hertz/history: gran/hertz/history, the same Hertz-Mindlin "
+                                 "stiffness, viscous damping matched to Tsuji's at the "
+                                 "consolidation contact force (faster; has an OpenMP variant)")
+    density_scaling: float = _spec(1.0, lo=1.0, hi=1e4,
+                                   doc="every mass x this factor (time step grows with its square "
+                                       "root; the inertial number too): quasi-static speed-up")
+    mass_scaling_diameter_mm: float = _spec(0.0, lo=0.0,
+                                            doc="while loading, fragments whose mass diameter is "
+                                                "below this get the density that gives them this "
+                                                "diameter's time step (m x (d_s/d)^2; their "
+                                                "physical mass is kept per atom); 0: off. At most "
+                                                "particle_diameter_min_mm")
+    omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
+                                                  "package; only hertz/history has /omp pair code)")
+    kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
+                                        doc="stop the run when the kinetic energy exceeds this x the "
+                                            "energy available: plate work during compression + the "
+                                            "kinetic and elastic energy at its start (a blow-up)")
+
+
+@dataclass(frozen=True)
+class BreakageSection:
+    enabled: bool = _spec(False, doc="break particles during compression")
+    configuration: int = _spec(4, choices=(4, 9, 21, 45), doc="Apollonian fragments per breakage")
+    pattern_file: str = _spec("", doc="user fragment pattern: JSON or CSV of x, y, z, r in units "
+                                      "of the parent radius (docs/breakage.md); overrides "
+                                      "configuration; a relative path is from the "
+                                      "configuration file's folder")
+    check_interval_s: float = _spec(8e-5, lo=0.0, lo_open=True,
+                                    doc="simulated time between breakage checks [s] (8e-5 s: 100 "
+                                        "steps of the small sample at the default time step)")
+    ramp_duration_s: float = _spec(3.2e-3, lo=0.0, lo_open=True,
+                                   doc="simulated time over which fragment radii grow to s x "
+                                       "inscribed [s] (4000 steps of the small sample)")
+    ramp_update_interval_s: float = _spec(8e-6, lo=0.0, lo_open=True,
+                                          doc="simulated time between radius updates of growing "
+                                              "fragments [s]")
+    # static_solve by default: the paper's internal cycle (fragments grow and relax with the
+    # walls held, and do not break meanwhile), solved as a static problem inside LAMMPS: the
+    # step of the original grains with per-particle masses, one continuous growth ramp, an
+    # end decided by a halt rule. quasi_static is the former hold (increments with Python-side
+    # relaxation, mostly ended by relax_max_s); concurrent grows while the loading goes on
+    # and moves with its ramp duration (docs/convergence-*.md, docs/breakage.md).
+    expansion: str = _spec("static_solve", choices=("concurrent", "quasi_static", "static_solve"),
+                           doc="static_solve: the walls are held while a batch grows in one "
+                               "continuous ramp of hold_ramp_steps and relaxes until it and its "
+                               "neighbours are static (hold_tolerance, hold_speed_m_s), inside "
+                               "LAMMPS, at the original grains' step with scaled masses; "
+                               "quasi_static: the same hold in expansion_increments increments, "
+                               "each relaxed to relax_tolerance or relax_max_s; concurrent: "
+                               "fragments grow over ramp_duration_s while the loading goes on "
+                               "(not converged in the ramp; docs/breakage.md)")
+    sibling_contacts: str = _spec("count", choices=("count", "ignore"),
+                                  doc="count: a contact with a fragment of the same parent counts in "
+                                      "F_max like any other; ignore: it does not (the overlap the "
+                                      "expansion made between siblings is not a load)")
+    expansion_increments: int = _spec(10, lo=1, hi=1000,
+                                      doc="quasi_static: equal steps of radius in which a batch "
+                                          "grows, each followed by relaxation")
+    relax_tolerance: float = _spec(0.01, lo=0.0, hi=1.0, lo_open=True,
+                                   doc="quasi_static: mean unbalanced force / mean contact force "
+                                       "below which a relaxation ends")
+    relax_max_s: float = _spec(4e-4, lo=0.0, lo_open=True,
+                               doc="quasi_static: longest relaxation after one increment [s]")
+    hold_ramp_steps: int = _spec(2000, lo=10, hi=10_000_000,
+                                 doc="static_solve: steps (at the original grains' step) over which "
+                                     "new fragments grow from inscribed to final radius")
+    hold_tolerance: float = _spec(0.01, lo=0.0, hi=1.0, lo_open=True,
+                                  doc="static_solve: the hold ends when the mean |net force| of the "
+                                      "fragments and the particles touching them is below this x "
+                                      "the mean normal force of their contacts ...")
+    hold_speed_m_s: float = _spec(0.01, lo=0.0, lo_open=True,
+                                  doc="static_solve: ... and none of them without a particle "
+                                      "contact moves faster than this [m/s] (a flying fragment has "
+                                      "no unbalanced force)")
+    hold_max_steps: int = _spec(50_000, lo=1, doc="static_solve: most relaxation steps after the "
+                                                 "ramp (the cap; its share is in /checks hold_end)")
+    hold_mass_scaling: bool = _spec(True, doc="static_solve: during a hold, particles lighter than "
+                                              "the lightest original grain get the mass that makes "
+                                              "them stable at its step (true masses come back after)")
+    strength_mpa: float = _spec(3000.0, lo=0.0, lo_open=True, doc="sigma_lim0: strength at d0")
+    reference_diameter_mm: float = _spec(3.0, lo=0.0, lo_open=True, doc="d0")
+    weibull_modulus: float = _spec(10.0, lo=0.0, lo_open=True, doc="m (size effect exponent -3/m)")
+    strength_distribution: str = _spec("size_mean", choices=("size_mean", "weibull"),
+                                       doc="size_mean: every particle the mean of its size (paper); "
+                                           "weibull: own draw whose mean follows the size law")
+    grain_youngs_modulus_gpa: float = _spec(94.5, lo=0.0, lo_open=True,
+                                            doc="modulus of the grain mineral in A_F (quartz 94.5)")
+    grain_poisson_ratio: float = _spec(0.08, lo=0.0, hi=0.5, hi_open=True, doc="quartz 0.08")
+    area_radius: str = _spec("particle", choices=("contact", "particle"),
+                             doc="R in the Hertz area: the particle's own R (its platen crushing "
+                                 "load, the default) or R* of each contact")
+    comminution_limit: float = _spec(0.25, lo=0.0, hi=1.0,
+                                     doc="d_limit / d_min of the initial specimen; smaller never break")
+    prescreen: bool = _spec(True, doc="while no fragment grows, end a check after one LAMMPS-side "
+                                      "maximum of the contact forces when it is below every "
+                                      "particle's F_lim (the same decisions, less extraction)")
+    adaptive_timestep: bool = _spec(True, doc="recompute the Rayleigh step after each breakage batch")
+    ramp_energy_factor: float = _spec(1.0, lo=0.0, lo_open=True,
+                                      doc="warn when the kinetic energy after a ramp exceeds this x "
+                                          "the energy fed in during it (plate work + growth work)")
+    seed: int = _spec(1, lo=0, doc="seed of orientations and Weibull draws")
+    verify_decisions: bool = _spec(False, doc="debug: at every check also assess all contacts "
+                                              "gathered on every rank and stop if the distributed "
+                                              "decision differs (costly; for MPI tests)")
+
+    @property
+    def strength(self) -> float:
+        return 1e6 * self.strength_mpa
+
+    @property
+    def reference_diameter(self) -> float:
+        return 1e-3 * self.reference_diameter_mm
+
+    @property
+    def grain_youngs_modulus(self) -> float:
+        return 1e9 * self.grain_youngs_modulus_gpa
+
+
+@dataclass(frozen=True)
+class ProtocolSection:
+    """``[protocol]``: ``name`` picks the test (pycrush.protocols); every other key is one of
+    that protocol's own ``Parameters`` (declared in its module, validated like every key)."""
+    name: str = "oedometer"
+    params: Any = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, **(dataclasses.asdict(self.params) if self.params else {})}
+
+
+SECTIONS = {
+    "run": RunSection,
+    "specimen": SpecimenSection,
+    "material": MaterialSection,
+    "consolidation": ConsolidationSection,
+    "compression": CompressionSection,
+    "numerics": NumericsSection,
+    "breakage": BreakageSection,
+}
+TABLES = (*SECTIONS, "protocol")
+
+
+@dataclass(frozen=True)
+class Config:
+    run: RunSection = RunSection()
+    specimen: SpecimenSection = SpecimenSection()
+    material: MaterialSection = MaterialSection()
+    consolidation: ConsolidationSection = ConsolidationSection()
+    compression: CompressionSection = CompressionSection()
+    numerics: NumericsSection = NumericsSection()
+    breakage: BreakageSection = BreakageSection()
+    protocol: ProtocolSection = ProtocolSection()
+    source: str = ""  # path of the TOML file it came from, "" if built in code
+    notes: tuple[str, ...] = ()  # e.g. preset values the file overrides (the CLI prints them)
+
+    @property
+    def simulation_density(self) -> float:
+        """Density LAMMPS integrates with [kg/m3]: the material's x [numerics].density_scaling."""
+        return self.material.density_kg_m3 * self.numerics.density_scaling
+
+    def run_dir(self) -> Path:
+        return Path(self.run.output or f"runs/{self.run.name}")
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        out = {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+        out["protocol"] = self.protocol.as_dict()
+        return out
+
+
+def _describe(f: dataclasses.Field) -> str:
+    m = f.metadata
+    if m.get("choices"):
+        return "one of " + ", ".join(repr(c) for c in m["choices"])
+    lo, hi = m.get("lo"), m.get("hi")
+    kind = f.type if isinstance(f.type, str) else f.type.__name__
+    if lo is None and hi is None:
+        return f"a {kind}"
+    left = "(" if m.get("lo_open") else "["
+    right = ")" if m.get("hi_open") else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    if hi is None:
+        right = ")"
+    return f"a {kind} in {left}{lo_s}, {hi_s}{right}"
+
+
+def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:
+    key = f"[{section}].{f.name}"
+    kind = f.type if isinstance(f.type, str) else f.type.__name__
+    allowed = _describe(f)
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: must be true or false")
+    m = f.metadata
+    if m.get("choices") and value not in m["choices"]:
+        raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    lo, hi = m.get("lo"), m.get("hi")
+    if lo is not None and (value < lo or (m.get("lo_open") and value == lo)):
+        raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    if hi is not None and (value > hi or (m.get("hi_open") and value == hi)):
+        raise ConfigError(f"{key} = {value!r}: must be {allowed}")
+    return value
+
+
+# keys that were replaced: the error names the new key (steps -> simulated seconds, so that
+# time step, mass scaling and plate speed no longer change what a ramp or a check means)
+RENAMED = {
+    ("breakage", "ramp_steps"): "ramp_duration_s (simulated seconds; 4000 steps of the small "
+                                "sample's default step are 3.2e-3 s)",
+    ("breakage", "check_interval"): "check_interval_s (simulated seconds; 100 steps = 8e-5 s)",
+    ("breakage", "ramp_update_every"): "ramp_update_interval_s (simulated seconds; 10 steps = 8e-6 s)",
+}
+
+
+def build_section(name: str, values: dict[str, Any], sections: dict = SECTIONS):
+    """Validate one ``[name]`` table and return its frozen dataclass."""
+    cls = sections[name]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in values:
+        if (name, key) in RENAMED:
+            raise ConfigError(f"[{name}].{key}: no longer a key; use {RENAMED[(name, key)]}")
+        if key not in fields:
+            raise ConfigError(f"[{name}].{key}: unknown key; allowed keys: {', '.join(fields) or 'none'}")
+    checked = {k: _check_value(name, fields[k], v) for k, v in values.items()}
+    return cls(**checked)
+
+
+def to_toml(cfg: Config) -> str:
+    """The resolved configuration as TOML (every key, defaults included) for the run folder."""
+    return tomli_w.dumps(cfg.as_dict())
