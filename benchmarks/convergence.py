@@ -6,7 +6,9 @@ From the default configuration, one variant per parameter and factor: the fragme
 duration (concurrent expansion), or the growth increments, relaxation tolerance and time
 limit (quasi_static), or the hold's ramp steps, halt tolerance, speed guard and step cap
 (static_solve, the default); then the breakage check interval and the time-step safety
-factor, each x 0.5 and x 2 (``--only`` runs some of them). Every variant is an
+factor, each x 0.5 and x 2; the static solve's ramp x 0.25; loading mass scaling
+(``[numerics].mass_scaling_fraction`` 1: up to the smallest grain's diameter), alone and with the
+quarter ramp (``--only`` runs some of them). Every variant is an
 ensemble over breakage seeds on the same prepared specimen. For B_r, alpha, the number of
 events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, averaged over
 the loading snapshots per run; the largest difference at one snapshot is shown too, but being
@@ -69,6 +71,15 @@ def variants_for(base: dict) -> dict:
             v[f"ramp_{tag}"] = {"breakage": {"ramp_duration_s": f"x{factor}"}}
         v[f"check_{tag}"] = {"breakage": {"check_interval_s": f"x{factor}"}}
         v[f"timestep_{tag}"] = {"numerics": {"timestep_safety": f"x{factor}"}}
+    if expansion == "static_solve":
+        v["ramp_quarter"] = {"breakage": {"hold_ramp_steps": "x0.25"}}
+    # loading mass scaling at its largest allowed diameter (the smallest original grain: no
+    # fragment then sets a smaller step than the specimen before breakage), alone and with
+    # the quarter ramp (together the candidate faster default)
+    v["mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0}}
+    if expansion == "static_solve":
+        v["ramp_quarter_mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0},
+                                          "breakage": {"hold_ramp_steps": "x0.25"}}
     return v
 
 
@@ -102,12 +113,14 @@ def main(argv=None) -> int:
               f"({platform.machine()}, {os.cpu_count()} cores), lammps {lammps_version()}, "
               f"expansion = {expansion_of(base)}. Change of the ensemble mean against the "
               f"default, ± its standard error; * marks a change beyond two standard errors.")
+    steps = {name: step_counts(work, name, seeds[name]) for name in variants}
     lines = [header, "", "| variant | runs | " + " | ".join(f"Δ {k}" for k in KEYS) +
-             " | Δ mean log10 σ_v at same e | largest Δlog10 σ_v at one snapshot | wall time [s] |",
-             "|---|---|" + "---|" * (len(KEYS) + 3)]
+             " | Δ mean log10 σ_v at same e | largest Δlog10 σ_v at one snapshot | "
+             "steps held / loading [k] | wall time [s] |",
+             "|---|---|" + "---|" * (len(KEYS) + 4)]
     lines.append(f"| default (absolute) | {ref['runs']} | " +
                  " | ".join(fmt(*ref[k]) for k in KEYS) + " | " + fmt(*ref["log_stress_mean"][:2]) +
-                 " | – | " + fmt(*ref["wall_time"]) + " |")
+                 " | – | " + steps["default"] + " | " + fmt(*ref["wall_time"]) + " |")
     out = {}
     for name in variants:
         if name == "default":
@@ -126,7 +139,8 @@ def main(argv=None) -> int:
         d, se = curve_difference(ref, s)
         out[name]["log_stress_curve_largest"] = (d, se)
         cells.append(fmt(d, se))
-        lines.append(f"| {name} | {s['runs']} | " + " | ".join(cells) + " | " + fmt(*s["wall_time"]) + " |")
+        lines.append(f"| {name} | {s['runs']} | " + " | ".join(cells) + " | " + steps[name] + " | " +
+                     fmt(*s["wall_time"]) + " |")
     text = "\n".join(lines)
     print(text)
     (work / "convergence.json").write_text(json.dumps(dict(config=args.config, seeds=args.seeds,
@@ -135,6 +149,17 @@ def main(argv=None) -> int:
         Path(f"docs/convergence-{args.doc}.md").write_text(text + "\n")
         plot(results, variants, Path(f"docs/convergence-{args.doc}.png"), base)
     return 0
+
+
+def step_counts(work: Path, name: str, seeds: int) -> str:
+    """Mean steps held and loading of a variant's runs, in thousands (hold.py counts them)."""
+    from hold import hold_metrics
+    rows = [hold_metrics(work / f"{name}_{s}") for s in range(1, seeds + 1)
+            if (work / f"{name}_{s}" / "results.h5").is_file()]
+    if not rows:
+        return "–"
+    return (f"{np.mean([r['held_steps'] for r in rows]) / 1e3:.0f} / "
+            f"{np.mean([r['loading_steps'] for r in rows]) / 1e3:.0f}")
 
 
 def plot(results, variants, path: Path, base: dict) -> None:

@@ -58,13 +58,9 @@ def _check_consistency(cfg: Config) -> None:
             f"[specimen].growth_start_fraction = {s.growth_start_fraction:g}: with void_ratio "
             f"{s.void_ratio:g} the particles would start at solid fraction {phi_start:.2f}; must be <= "
             f"{(0.25 * (1 + s.void_ratio)) ** (1 / 3):.3f} so random placement can succeed")
-    d_s = cfg.numerics.mass_scaling_diameter_mm
-    if d_s > s.particle_diameter_min_mm:
-        # scaled fragments then respond like grains of d_s at true density, so the inertial-
-        # number check below (at the mean grain size) covers them too
-        raise ConfigError(f"[numerics].mass_scaling_diameter_mm = {d_s:g}: must be in "
-                          f"[0, {s.particle_diameter_min_mm:g}] (particle_diameter_min_mm: it "
-                          f"scales fragments only)")
+    # (mass scaling goes at most to the smallest grain, d_s <= d_min: a scaled fragment then
+    # responds like a grain of d_s at true density, so the inertial-number check below, at the
+    # mean grain size, covers it too)
     c = cfg.compression
     # quasi-static loading: inertial number I = strain rate x d x sqrt(rho / p) at the
     # consolidation stress (the lowest stress of the loading) must stay below 1e-2

@@ -159,12 +159,12 @@ class NumericsSection:
     density_scaling: float = _spec(1.0, lo=1.0, hi=1e4,
                                    doc="every mass x this factor (time step grows with its square "
                                        "root; the inertial number too): quasi-static speed-up")
-    mass_scaling_diameter_mm: float = _spec(0.0, lo=0.0,
-                                            doc="while loading, fragments whose mass diameter is "
-                                                "below this get the density that gives them this "
-                                                "diameter's time step (m x (d_s/d)^2; their "
-                                                "physical mass is kept per atom); 0: off. At most "
-                                                "particle_diameter_min_mm")
+    mass_scaling_fraction: float = _spec(0.0, lo=0.0, hi=1.0,
+                                         doc="while loading, fragments whose mass diameter d is "
+                                             "below d_s = this x [specimen].particle_diameter_"
+                                             "min_mm integrate with m (d_s/d)^2, the time step of "
+                                             "d_s (physical mass kept per atom); 0: off; 1: no "
+                                             "fragment sets a smaller step than the smallest grain")
     omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
                                                   "package; only hertz/history has /omp pair code)")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
@@ -376,6 +376,8 @@ RENAMED = {
                                 "sample's default step are 3.2e-3 s)",
     ("breakage", "check_interval"): "check_interval_s (simulated seconds; 100 steps = 8e-5 s)",
     ("breakage", "ramp_update_every"): "ramp_update_interval_s (simulated seconds; 10 steps = 8e-6 s)",
+    ("numerics", "mass_scaling_diameter_mm"): "mass_scaling_fraction (of [specimen]."
+                                              "particle_diameter_min_mm; 1 = the smallest grain)",
 }
 
 

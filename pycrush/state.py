@@ -24,7 +24,7 @@ PARTICLE_PROPERTIES: dict[str, tuple[str, type]] = {
     "strength": ("d_strength", np.float64),
     "growing": ("i_growing", np.int64),
     # the physical mass where the inertial mass (LAMMPS' rmass) is scaled for a stable step
-    # ([numerics].mass_scaling_diameter_mm); 0 where they are the same
+    # ([numerics].mass_scaling_fraction); 0 where they are the same
     "true_mass": ("d_true_mass", np.float64),
 }
 

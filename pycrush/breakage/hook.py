@@ -77,7 +77,8 @@ class BreakageHook(Hook):
         self.hold = StaticHold(self)
         self._in_hold = False
         self.neighbor_skin = cfg.numerics.neighbor_skin_fraction * cfg.specimen.d_min
-        self.d_scale = 1e-3 * cfg.numerics.mass_scaling_diameter_mm   # 0: no mass scaling
+        # mass scaling diameter while loading [m]; 0: none
+        self.d_scale = cfg.numerics.mass_scaling_fraction * cfg.specimen.d_min
 
     # ------------------------------------------------------------- strength
     def strengths(self, diameter: np.ndarray) -> np.ndarray:
@@ -107,7 +108,7 @@ class BreakageHook(Hook):
 
     def loading_mass(self, mass: np.ndarray) -> np.ndarray:
         """Inertial masses of new fragments while loading: with [numerics].
-        mass_scaling_diameter_mm = d_s, a fragment of mass diameter d < d_s gets the density
+        mass_scaling_fraction = d_s / d_min, a fragment of mass diameter d < d_s gets the density
         rho (d_s / d)^2, which makes its Rayleigh step that of a sphere of d_s; its physical
         mass is kept per atom (true_mass) for everything but the integration."""
         if self.d_scale <= 0:

@@ -301,12 +301,12 @@ def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path)
 
 
 def test_loading_mass_scaling_keeps_physical_masses_and_the_step(tmp_path):
-    """[numerics].mass_scaling_diameter_mm = d_s: a fragment of mass diameter d < d_s
+    """[numerics].mass_scaling_fraction = d_s / d_min: a fragment of mass diameter d < d_s
     integrates with m (d_s / d)^2, its physical mass kept per atom; the time step never
     falls below the scaling diameter's; physical mass is conserved; the dumps carry it."""
     from pycrush.io.dumps import read_atom_dump
-    d_s = 1.0
-    cfg = config(numerics={"mass_scaling_diameter_mm": d_s},
+    d_s = 1.0                                              # [mm]: d_min of this scene
+    cfg = config(numerics={"mass_scaling_fraction": 1.0},
                  compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
                               "snapshot_interval_mm": 0.2},
                  breakage={"enabled": True, "configuration": 9, "check_interval_s": 3.2e-6,
@@ -333,10 +333,12 @@ def test_loading_mass_scaling_keeps_physical_masses_and_the_step(tmp_path):
     assert np.allclose(last.physical_mass.sum(), m0, rtol=1e-9)
 
 
-def test_mass_scaling_diameter_above_the_smallest_grain_is_refused():
+def test_mass_scaling_beyond_the_smallest_grain_is_refused_and_the_old_key_named():
     from pycrush.config import ConfigError
-    with pytest.raises(ConfigError, match=r"\[numerics\]\.mass_scaling_diameter_mm = 2: must be in \[0, 1\]"):
-        config(numerics={"mass_scaling_diameter_mm": 2.0})
+    with pytest.raises(ConfigError, match=r"\[numerics\]\.mass_scaling_fraction = 2.0: must be a float in \[0, 1\]"):
+        config(numerics={"mass_scaling_fraction": 2.0})
+    with pytest.raises(ConfigError, match=r"\[numerics\]\.mass_scaling_diameter_mm: no longer a key; use mass_scaling_fraction"):
+        config(numerics={"mass_scaling_diameter_mm": 1.0})
 
 
 def test_a_checkpoint_with_other_per_atom_columns_is_refused_in_one_line(tmp_path):
