@@ -77,9 +77,9 @@ class Engine(Protocol):
     def set_halt(self, ids: np.ndarray, ratio_below: float, speed_below: float,
                  every: int) -> None:
         """From the next run on, stop at the first check (every ``every`` steps) where the
-        mean |net force| of ``ids`` over the mean normal force of their contacts is below
-        ``ratio_below`` and none of them without a particle contact (in flight) is faster
-        than ``speed_below`` [m/s]. Before each of those runs, particles of ``ids`` without
+        mean |net force| of ``ids`` over the mean normal force of their contacts (with
+        particles and walls) is below ``ratio_below`` and none of them without a particle
+        contact (in flight) is faster than ``speed_below`` [m/s]. Before each of those runs, particles of ``ids`` without
         a particle contact are brought to rest (rattlers kicked by the growth)."""
     def clear_halt(self) -> None: ...
     def halt_measure(self) -> tuple[float, float]:

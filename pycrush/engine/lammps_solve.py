@@ -167,14 +167,31 @@ class Halt:
                 "compute pc_hold_f pc_hold reduce ave v_pc_fnet",
                 "compute pc_hold_v pc_hold reduce max v_pc_speed",
                 "compute pc_hold_pl pc_hold pair/local force cutoff radius",
-                "compute pc_hold_fc pc_hold reduce aveabs c_pc_hold_pl inputs local",
-                "variable pc_ubr equal c_pc_hold_f/(c_pc_hold_fc+1e-300)",
+                # the force scale: the mean normal force of every contact of the group, the
+                # walls' included (a grain broken against a plate left groups whose few
+                # pair contacts made the ratio large or, with none, 1e295, and 1-2 % of
+                # the holds ran to the step cap: a third of all held steps)
+                "compute pc_hold_fs pc_hold reduce sumabs c_pc_hold_pl inputs local",
+                "compute pc_hold_fa pc_hold reduce aveabs c_pc_hold_pl inputs local",
+                *self._wall_force_commands(),
+                "variable pc_fc equal (c_pc_hold_fs+c_pc_hold_w[1])/"
+                "(c_pc_hold_fs/(c_pc_hold_fa+1e-300)+c_pc_hold_w[2]+1e-300)",
+                "variable pc_ubr equal c_pc_hold_f/(v_pc_fc+1e-300)",
                 f"variable pc_static equal (v_pc_ubr<{float(ratio_below)!r})&&"
                 f"(c_pc_hold_v<{float(speed_below)!r})",
                 f"fix pc_halt all halt {int(every)} v_pc_static > 0.5 error continue message no"):
             self.e.command(cmd)
         self.active, self.every = True, int(every)
         self.e.mark_dirty()
+
+    def _wall_force_commands(self) -> list[str]:
+        """Per-atom |normal force| and number of wall contacts, summed over the group into
+        c_pc_hold_w[1] and [2] (the engine's pc_fn_<wall> variables; zeros without walls)."""
+        walls = list(self.e._walls)
+        fn = "+".join(f"abs(v_pc_fn_{w})" for w in walls) or "0.0"
+        n = "+".join(f"(f_wall_{w}[1]>0.5)" for w in walls) or "0.0"
+        return [f"variable pc_wfn atom {fn}", f"variable pc_wn atom {n}",
+                "compute pc_hold_w pc_hold reduce sum v_pc_wfn v_pc_wn"]
 
     def align(self, steps: int) -> int:
         """Steps that make the run end on a step the halt rule evaluates (LAMMPS' counter a
@@ -206,10 +223,12 @@ class Halt:
         self._settled_once = False
         if not self.active:
             return
-        for cmd in ("unfix pc_halt", "group pc_free delete", "uncompute pc_hold_fc", "uncompute pc_hold_pl",
-                    "uncompute pc_hold_v", "uncompute pc_hold_f",
-                    "uncompute pc_hold_z", "variable pc_free delete", "variable pc_speed delete", "variable pc_static delete",
-                    "variable pc_ubr delete", "group pc_hold delete"):
+        for cmd in ("unfix pc_halt", "group pc_free delete", "variable pc_ubr delete",
+                    "variable pc_fc delete", "uncompute pc_hold_w", "variable pc_wn delete",
+                    "variable pc_wfn delete", "uncompute pc_hold_fa", "uncompute pc_hold_fs",
+                    "uncompute pc_hold_pl", "uncompute pc_hold_v", "uncompute pc_hold_f",
+                    "uncompute pc_hold_z", "variable pc_free delete", "variable pc_speed delete",
+                    "variable pc_static delete", "group pc_hold delete"):
             self.e.command(cmd)
         self.active = False
         self.e.mark_dirty()

@@ -11,7 +11,8 @@ import pytest
 
 from pycrush.io.dumps import read_atom_dump
 from pycrush.io.store import read_attrs, read_table
-from scenes import HEX_R, MassTrace, hex_config, hex_layer, placed_driver
+from pycrush.run.hooks import Hook
+from scenes import HEX_R, MassTrace, config, hex_config, hex_layer, placed_driver
 
 RAMP, CAP = 2000, 50_000
 
@@ -95,3 +96,51 @@ def test_the_run_folder_stays_small(solved):
     record = (d / "lammps_input.lmp").read_text()
     assert "times in a row" in record
     assert record.count("\nrun ") < calls / 5
+
+
+class HaltProbe(Hook):
+    """Once the plates have squeezed the grain by ``at`` [m]: plates held, the halt rule set
+    on that grain alone, one run of at most ``cap`` steps; what the rule saw."""
+    name = "halt_probe"
+
+    def __init__(self, at: float, cap: int):
+        self.at, self.cap, self.result = at, cap, None
+
+    def after_chunk(self, ctx, steps):
+        if self.result is not None or ctx.loading_state()["displacement"] < self.at:
+            return
+        e = ctx.engine
+        held = {w: e.wall_velocity(w) for w in ctx.container.walls}
+        for w in held:
+            e.set_wall_velocity(w, 0.0)
+        e.set_halt(np.array([1]), 0.01, 0.01, 10)
+        ran = e.run(self.cap)
+        ratio, speed = e.halt_measure()
+        e.clear_halt()
+        for w, v in held.items():
+            e.set_wall_velocity(w, v)
+        self.result = dict(ran=ran, ratio=ratio, speed=speed)
+
+
+def test_a_grain_held_only_by_the_plates_ends_its_hold_on_the_rule(tmp_path):
+    """A grain touching nothing but walls has no particle contact: the halt rule's force
+    scale must count the walls' contacts. It counted pair contacts only (scale 1e-300), so
+    such a hold ended only once the net force underflowed to exactly 0 (here after 7,155
+    steps; on the small study specimen 1-2 % of the holds ran to the 50,000-step cap, a
+    third of all held steps). The grain, squeezed quasi-statically by the plates (7 N) and
+    held by their friction against the side wall, is static when the plates stop (ratio
+    3e-13 at the first evaluation, step 5-10): the rule must end the run within 500."""
+    r = 1.5e-3
+    cfg = config(specimen={"particle_diameter_min_mm": 3.0, "particle_diameter_max_mm": 3.0},
+                 material={"wall_friction": 0.5},
+                 compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.04,
+                              "snapshot_interval_mm": 0.04})
+    probe = HaltProbe(at=2e-5, cap=20_000)
+    # (2 um into the side wall, held there by the plates' friction: between smooth plates
+    # alone the grain centres itself until the net force is exactly 0, which any scale accepts)
+    x = cfg.specimen.radius - r + 2e-6
+    placed_driver(cfg, tmp_path, [[x, 0.0, r]], [r], engine="lammps", hooks=[probe]).run()
+    res = probe.result
+    assert res is not None
+    assert np.isfinite(res["ratio"]) and res["ratio"] < 0.01, res
+    assert res["ran"] < 500, res
