@@ -7,9 +7,19 @@ from pycrush.io.store import read_attrs as _read_attrs, read_table as _read_tabl
 DATA = Path(__file__).resolve().parent.parent / "data"
 
 
+# Tests that share an expensive run stay on one pytest-xdist worker (``--dist loadgroup``
+# in pyproject.toml), so each shared run is computed once: the session-scoped runs below
+# (one group: a test may use both), a module's module-scoped run by the module. Unit tests
+# are spread one by one.
+SHARED_RUNS = ("breakage_run", "tiny_run")
+
+
 def pytest_collection_modifyitems(items):
     for item in items:                      # every test here runs LAMMPS
         item.add_marker(pytest.mark.lammps)
+        shared = any(f in getattr(item, "fixturenames", ()) for f in SHARED_RUNS)
+        group = "shared_runs" if shared else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.fixture(params=[0, pytest.param(1, marks=pytest.mark.slow),
