@@ -61,3 +61,45 @@ def test_report_writes_figures_and_markdown(breakage_run, tiny_run, tmp_path):
 def test_analyze_refuses_a_folder_that_is_not_a_run(tmp_path, capsys):
     assert main(["analyze", str(tmp_path)]) == 2
     assert "not a pycrush run folder" in capsys.readouterr().err
+
+
+def _readme_python_example(root) -> str:
+    text = (root / "README.md").read_text()
+    section = text.split("### Results from Python", 1)[1]
+    return section.split("```python", 1)[1].split("```", 1)[0]
+
+
+def test_the_readme_results_example_runs_and_gives_the_analysis_numbers(breakage_run, root, capsys):
+    """README's Python example, on a real run folder: it runs as written, and the tables it
+    shows are those of analysis.h5 and results.h5, with units."""
+    from pycrush.results import RunResults, open_results
+    run_dir = breakage_run["run_dir"]
+    code = _readme_python_example(root)
+    assert 'open_results("runs/small")' in code
+    exec(compile(code.replace('"runs/small"', repr(str(run_dir))), "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "MPa at the end; unit of the column: Pa" in printed
+    run = open_results(run_dir)
+    assert isinstance(run, RunResults)
+    a = load_analysis(run_dir)
+    for k in ("stress_vertical", "void_ratio", "relative_breakage", "alpha"):
+        assert np.array_equal(run.snapshots[k], a["series"][k], equal_nan=True), k
+    assert run.snapshots.unit("void_ratio") == "" and run.record.unit("height") == "m"
+    assert run.events.rows == len(breakage_run["events"]["step"]) > 0
+    np.testing.assert_array_equal(run.events["force"], breakage_run["events"]["force"])
+    assert run.headline["p_y_MPa"] == pytest.approx(a["attrs"]["p_y_bilinear"] / 1e6, nan_ok=True)
+    assert run.particles().rows == breakage_run["comp"]["particles"][-1]
+    assert run.gradation.rows is None and run.gradation["fraction_finer"].shape[0] == run.snapshots.rows
+
+
+def test_results_errors_name_the_folder_and_what_is_missing(breakage_run, tmp_path):
+    from pycrush.results import ResultsError, open_results
+    with pytest.raises(ResultsError, match="neither a run folder"):
+        open_results(tmp_path)
+    run = open_results(breakage_run["run_dir"])
+    with pytest.raises(KeyError, match="has no column 'stres'"):
+        run.snapshots["stres"]
+    with pytest.raises(ResultsError, match="snapshot 99 out of range"):
+        run.particles(99)
+    with pytest.raises(ResultsError, match="no table 'nope'"):
+        run.table("nope")

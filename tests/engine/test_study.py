@@ -75,6 +75,27 @@ def test_report_gives_means_with_standard_errors_and_resolved_differences(tiny_s
     assert (out / "report" / "seed-1" / "gradation_number.png").is_file()
 
 
+def test_study_results_from_python_agree_with_study_h5(tiny_study):
+    """pycrush.results on a study folder: a row per run, the numbers study.h5 holds."""
+    from pycrush.results import StudyResults, open_results
+    out, _ = tiny_study
+    study = open_results(out)
+    assert isinstance(study, StudyResults)
+    runs = study.runs
+    assert runs.rows == 4 and sorted(runs["variant"].tolist()) == ["configuration-4"] * 2 + \
+        ["configuration-45"] * 2
+    assert runs.unit("p_y_MPa") == "MPa" and runs.unit("events") == ""
+    with h5py.File(out / "report" / "study.h5") as h5:
+        by_run = {(v.decode(), int(s)): e for v, s, e in
+                  zip(h5["runs/variant"][()], h5["runs/seed"][()], h5["runs/events"][()])}
+    for v, s, e in zip(runs["variant"], runs["seed"], runs["events"]):
+        assert by_run[(str(v), int(s))] == e
+    one = study.run("configuration-45", seed=2)
+    assert one.summary["events"] == by_run[("configuration-45", 2)]
+    with pytest.raises(Exception, match="no finished run configuration-9/seed-1"):
+        study.run("configuration-9")
+
+
 def test_resume_skips_finished_runs_and_continues_the_others(tiny_study, monkeypatch):
     out, _ = tiny_study
     shutil.rmtree(_run(out, "configuration-45", 2))                      # never ran
