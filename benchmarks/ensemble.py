@@ -87,6 +87,7 @@ def rebreak_stats(events: dict, ramp: float) -> dict:
 
 
 def metrics(run_dir: Path, wall: float) -> dict:
+    from pycrush.analysis.report import yield_stress_of
     from pycrush.analysis.run import analyze_run, load_analysis
     from pycrush.io.store import read_table
     analyze_run(run_dir, progress=False)
@@ -101,7 +102,7 @@ def metrics(run_dir: Path, wall: float) -> dict:
     row = dict(events=int(len(ev["time"])),
                per_generation=np.bincount(ev["generation"].astype(int)).tolist() if len(ev["time"]) else [],
                B_r=float(s["relative_breakage"][-1]), alpha=float(s["alpha"][-1]),
-               alpha_r2=float(s["alpha_r2"][-1]), p_y_MPa=float(a["attrs"]["p_y_bilinear"] / 1e6),
+               alpha_r2=float(s["alpha_r2"][-1]), p_y_MPa=yield_stress_of(a) / 1e6,
                e_start=float(s["void_ratio"][0]), e_final=float(s["void_ratio"][-1]),
                e_curve=s["void_ratio"].tolist(), stress_curve=(s["stress_vertical"] / 1e6).tolist(),
                B_r_curve=s["relative_breakage"].tolist(),

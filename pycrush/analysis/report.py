@@ -7,6 +7,13 @@ from pathlib import Path
 import numpy as np
 
 
+def yield_stress_of(a: dict) -> float:
+    """The yield stress p_y [Pa] the report uses (analysis.h5 attr ``p_y``: from the dense
+    record where the run has one); an analysis written before it existed: the snapshots'."""
+    at = a["attrs"]
+    return float(at.get("p_y", at.get("p_y_bilinear", np.nan)))
+
+
 def headline(a: dict, summary: dict | None = None) -> dict:
     """The headline numbers of one analysed run (keys as in study.h5; names for readers in
     :data:`HEADLINE_NAMES`)."""
@@ -14,7 +21,7 @@ def headline(a: dict, summary: dict | None = None) -> dict:
     row = dict(alpha=s["alpha"][-1], alpha_r2=s["alpha_r2"][-1], alpha_points=int(s["alpha_points"][-1]),
                alpha_range_mm=f"{1e3 * s['alpha_d_lo'][-1]:.3g}-{1e3 * s['alpha_d_hi'][-1]:.3g}",
                relative_breakage=s["relative_breakage"][-1],
-               p_y_MPa=at.get("p_y_bilinear", np.nan) / 1e6, events=int(at.get("events_total", 0)),
+               p_y_MPa=yield_stress_of(a) / 1e6, events=int(at.get("events_total", 0)),
                particles=int(s["particles"][-1]), e_start=s["void_ratio"][0],
                e_final=s["void_ratio"][-1], stress_final_MPa=s["stress_vertical"][-1] / 1e6)
     row.update(claim_numbers(a))
@@ -33,7 +40,7 @@ def claim_numbers(a: dict) -> dict:
     generation."""
     from .compression import compression_index
     s, at = a["series"], a["attrs"]
-    p_y = at.get("p_y_bilinear", np.nan)
+    p_y = yield_stress_of(a)
     loading = np.arange(len(s["stress_vertical"])) > 0
     after = loading & (s["stress_vertical"] > p_y) if np.isfinite(p_y) else np.zeros(len(loading), bool)
     last = {k: (s[k][-1] if k in s and len(s[k]) else np.nan)

@@ -13,7 +13,12 @@ Layout of analysis.h5 (SI units; every dataset has a 'unit' attribute):
     /gradation/{sizes, number_exceeding, fraction_finer}   (snapshots x sizes)
     /generations/{generation, number, number_percent, mass_percent}   final snapshot
     /events_per_generation/{generation, events}
-    attrs of /: p_y (bilinear, max_curvature; of the snapshots, and *_record of the dense record), d_min_initial, d_max_initial, events_total,
+    /record/{strain, void_ratio, stress_vertical, snapshot}   the dense compression record's
+                     e-log sigma curve (when the run has one; snapshot -1 between snapshots)
+    attrs of /: p_y [Pa] (the one the report uses: the bilinear fit to the record where there
+                is one, else to the snapshots; p_y_source says which), p_y_bilinear and
+                p_y_max_curvature (snapshots), *_record (the dense record), d_min_initial,
+                d_max_initial, events_total,
                 alpha_fit (which fit /series/alpha is; /series/alpha_<fit> holds every fit)
 
 Re-running is idempotent: nothing is read from a previous analysis.h5.
@@ -126,29 +131,40 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
                                        density, d_min0, alpha_fit, series))
         prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
     series, tables = _run_tables(snaps, series, comp, events, run_cfg, d_max0)
-    py_record = _record_yield_stress(results, run_cfg)
+    record, py_record = _record_curve(results, run_cfg)
+    # the yield stress the report uses: the bilinear fit to the dense record where the run
+    # has one (on the small study specimen its seed-to-seed scatter was 2-3x below that of
+    # the 11 snapshot points), else to the snapshots
+    use_record = np.isfinite(py_record["bilinear"])
     out = run_dir / "analysis.h5"
     _write_analysis(out, snaps, comp, series, tables, dict(
+        p_y=py_record["bilinear"] if use_record else tables["p_y"]["bilinear"],
+        p_y_source="record" if use_record else "snapshots",
         p_y_bilinear_record=py_record["bilinear"], p_y_max_curvature_record=py_record["max_curvature"],
         p_y_bilinear=tables["p_y"]["bilinear"], p_y_max_curvature=tables["p_y"]["max_curvature"],
         d_min_initial=d_min0, d_max_initial=d_max0, events_total=tables["events"]["total"],
         # the vertical stress at the first breakage (the onset of crushing) [Pa]
         onset_stress=(float(np.min(events["stress_vertical"]))
                       if events is not None and len(events["stress_vertical"]) else np.nan),
-        alpha_fit=alpha_fit, run_dir=str(run_dir)))
+        alpha_fit=alpha_fit, run_dir=str(run_dir)), record)
     prog.done(f"{len(snaps)} snapshots -> {out}")
     return out
 
 
-def _record_yield_stress(results: Path, run_cfg: dict) -> dict:
-    """p_y from the dense compression record (results.h5:/record), nan without one."""
+RECORD_CURVE = ("strain", "void_ratio", "stress_vertical", "snapshot")
+
+
+def _record_curve(results: Path, run_cfg: dict) -> tuple[dict, dict]:
+    """The dense compression record's e-log sigma curve (results.h5:/record; empty without
+    one) and p_y from its loading rows (nan without one)."""
     with h5py.File(results, "r") as h5:
         if "record" not in h5:
-            return dict(bilinear=np.nan, max_curvature=np.nan)
+            return {}, dict(bilinear=np.nan, max_curvature=np.nan)
     rec = read_table(results, "record")
     loading = rec["stress_vertical"] > (1 + run_cfg["tolerance"]) * run_cfg["consolidation_stress"]
-    return {m: yield_stress(rec["stress_vertical"][loading], rec["void_ratio"][loading], m)
-            for m in ("bilinear", "max_curvature")}
+    return ({k: rec[k] for k in RECORD_CURVE if k in rec},
+            {m: yield_stress(rec["stress_vertical"][loading], rec["void_ratio"][loading], m)
+             for m in ("bilinear", "max_curvature")})
 
 
 def _open_run(run_dir: Path, results: Path):
@@ -251,7 +267,7 @@ def _run_tables(snaps, series, comp, events, run_cfg, d_max0):
              for m in ("bilinear", "max_curvature")})
 
 
-def _write_analysis(out: Path, snaps, comp, series, tables, attrs) -> None:
+def _write_analysis(out: Path, snaps, comp, series, tables, attrs, record) -> None:
     with atomic_path(out) as tmp:
         with h5py.File(tmp, "w") as h5:
             def put(group, name, values):
@@ -279,6 +295,10 @@ def _write_analysis(out: Path, snaps, comp, series, tables, attrs) -> None:
             ge = h5.create_group("events_per_generation")
             put(ge, "generation", tables["events"]["generation"])
             put(ge, "events", tables["events"]["events"])
+            if record:
+                gr = h5.create_group("record")
+                for name, v in record.items():
+                    put(gr, name, v)
             for key, value in attrs.items():
                 h5.attrs[key] = value
 
@@ -296,7 +316,8 @@ def load_analysis(path: str | Path) -> dict:
         return dict(load_grains(path), protocol="single_grain")
     with h5py.File(path, "r") as h5:
         out = {g: {k: h5[g][k][()] for k in h5[g]} for g in
-               ("series", "gradation", "generations", "events_per_generation")}
+               ("series", "gradation", "generations", "events_per_generation", "record") if g in h5}
+        out.setdefault("record", {})
         out["attrs"] = dict(h5.attrs)
         out["protocol"] = "oedometer"
         keys = sorted(h5["snapshots"].keys())

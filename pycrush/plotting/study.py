@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.fractal import EINAV_ULTIMATE_ALPHA, einav_gradation
+from ..analysis.report import yield_stress_of
 
 STRESS_CMAP = "plasma"
 STRESS_CMAP_RANGE = (0.0, 0.85)   # plasma without its palest yellow, which vanishes on white
@@ -152,18 +153,36 @@ def plot_relative_breakage(runs, ax=None):
 
 
 def plot_compression_curve(runs, ax=None):
-    fig = _vs_stress(runs, "void_ratio", "void ratio e [-]", ax=ax)
-    ax = fig.axes[0]
+    """e-log sigma_v as the paper draws it: a line through the dense compression record
+    (every record_interval_mm), markers only at the snapshots; runs without a record: the
+    snapshots joined. The dotted line is each run's p_y."""
+    fig, ax = _ax(ax)
+    colours = []
+    for label, a in runs.items():
+        s, rec = a["series"], a.get("record") or {}
+        ok = s["stress_vertical"] > 0
+        if len(rec.get("stress_vertical", ())):
+            r_ok = rec["stress_vertical"] > 0
+            (line,) = ax.plot(rec["stress_vertical"][r_ok] / 1e6, rec["void_ratio"][r_ok], "-",
+                              lw=1.3, label=label)
+            ax.plot(s["stress_vertical"][ok] / 1e6, s["void_ratio"][ok], "o", ms=3.5,
+                    color=line.get_color())
+        else:
+            (line,) = ax.plot(s["stress_vertical"][ok] / 1e6, s["void_ratio"][ok], "o-", ms=3,
+                              label=label)
+        colours.append(line.get_color())
+    ax.set_xscale("log")
+    _finish(ax, "vertical stress sigma_v [MPa]", "void ratio e [-]", logx=True,
+            legend=not _single(runs))
     from matplotlib.transforms import blended_transform_factory
     trans = blended_transform_factory(ax.transData, ax.transAxes)
     for n, (label, a) in enumerate(runs.items()):
-        py = a["attrs"].get("p_y_bilinear", np.nan)
+        py = yield_stress_of(a)
         if np.isfinite(py):
-            colour = ax.lines[n].get_color()
-            ax.axvline(py / 1e6, ls=":", lw=0.9, color=colour)
+            ax.axvline(py / 1e6, ls=":", lw=0.9, color=colours[n])
             # inside the frame, left of the line, one row per run
             ax.text(py / 1e6, 0.06 + 0.07 * n, f"p_y = {py / 1e6:.1f} MPa ", transform=trans,
-                    fontsize=7, ha="right", va="bottom", color=colour)
+                    fontsize=7, ha="right", va="bottom", color=colours[n])
     return fig
 
 

@@ -87,7 +87,7 @@ def test_the_readme_results_example_runs_and_gives_the_analysis_numbers(breakage
     assert run.snapshots.unit("void_ratio") == "" and run.record.unit("height") == "m"
     assert run.events.rows == len(breakage_run["events"]["step"]) > 0
     np.testing.assert_array_equal(run.events["force"], breakage_run["events"]["force"])
-    assert run.headline["p_y_MPa"] == pytest.approx(a["attrs"]["p_y_bilinear"] / 1e6, nan_ok=True)
+    assert run.headline["p_y_MPa"] == pytest.approx(a["attrs"]["p_y"] / 1e6, nan_ok=True)
     assert run.particles().rows == breakage_run["comp"]["particles"][-1]
     assert run.gradation.rows is None and run.gradation["fraction_finer"].shape[0] == run.snapshots.rows
 
@@ -103,3 +103,27 @@ def test_results_errors_name_the_folder_and_what_is_missing(breakage_run, tmp_pa
         run.particles(99)
     with pytest.raises(ResultsError, match="no table 'nope'"):
         run.table("nope")
+
+
+def test_analysis_carries_the_dense_record_and_takes_p_y_from_it(breakage_run):
+    """analysis.h5:/record is results.h5:/record's e-log sigma curve, and the p_y the report
+    uses is the bilinear fit to its loading rows (denser than the snapshots)."""
+    from pycrush.analysis.compression import yield_stress
+    from pycrush.analysis.report import headline
+    from pycrush.io.store import read_table
+    run_dir = breakage_run["run_dir"]
+    analyze_run(run_dir, progress=False)
+    a = load_analysis(run_dir)
+    rec = read_table(run_dir / "results.h5", "record")
+    assert len(rec["void_ratio"]) > 3 * len(a["series"]["void_ratio"])
+    for k in ("strain", "void_ratio", "stress_vertical", "snapshot"):
+        np.testing.assert_array_equal(a["record"][k], rec[k])
+    cfg = breakage_run["cfg"].consolidation
+    loading = rec["stress_vertical"] > (1 + cfg.tolerance) * cfg.stress
+    expected = yield_stress(rec["stress_vertical"][loading], rec["void_ratio"][loading])
+    if np.isfinite(expected):
+        assert a["attrs"]["p_y_source"] == "record" and a["attrs"]["p_y"] == expected
+    else:
+        assert a["attrs"]["p_y_source"] == "snapshots"
+        assert a["attrs"]["p_y"] == a["attrs"]["p_y_bilinear"] or np.isnan(a["attrs"]["p_y"])
+    assert headline(a)["p_y_MPa"] == pytest.approx(a["attrs"]["p_y"] / 1e6, nan_ok=True)
