@@ -3,7 +3,11 @@ r"""Ensembles over seeds: mean, standard error, and whether a difference is reso
 For n runs of a variant with values x_i: mean m = (1/n) sum x_i, standard error
 se = s / sqrt(n) with the sample standard deviation s (n - 1 in the denominator; nan for
 n = 1). A difference between two variants, d = m_b - m_a, has se_d = sqrt(se_a^2 + se_b^2)
-(independent ensembles); it is *resolved* when |d| > 2 se_d (about 95 % for normal errors).
+(independent ensembles); it is *resolved* at the confidence CONFIDENCE (95 %) by Welch's
+t-test: t = d / se_d with the Welch-Satterthwaite degrees of freedom
+nu = se_d^4 / (se_a^4 / (n_a - 1) + se_b^4 / (n_b - 1)), resolved when the two-sided p-value
+2 P(T_nu > |t|) < 1 - CONFIDENCE. With 2 seeds a side nu is 1-2 and |t| must exceed 4.3-12.7
+(the former rule |d| > 2 se_d was a 70-80 % level there); with 10 a side about 2.1.
 Curves (one value per snapshot, snapshots at the same displacement in every run) are
 averaged snapshot by snapshot.
 
@@ -16,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 ROUND_OFF = 1e-12      # relative: far above float64 sums of a few thousand terms (~1e-13)
+CONFIDENCE = 0.95      # of a "resolved" difference (Welch's t, two-sided)
 
 
 def mean_se(values) -> tuple[float, float, int]:
@@ -33,13 +38,33 @@ def mean_se(values) -> tuple[float, float, int]:
     return m, s / np.sqrt(n), n
 
 
-def difference(a: tuple, b: tuple) -> tuple[float, float, bool]:
-    """(b - a, its standard error, resolved) for two (mean, se, n) tuples."""
+def welch(a: tuple, b: tuple, confidence: float = CONFIDENCE) -> dict:
+    """Welch's t-test of b - a for two (mean, se, n) tuples: d, se, t, df, p (two-sided) and
+    resolved (p < 1 - confidence). Needs n >= 2 on both sides (else p and df are nan and
+    nothing is resolved); equal values to round-off are no difference."""
+    from scipy import stats
     d = b[0] - a[0]
     if abs(d) <= ROUND_OFF * max(abs(a[0]), abs(b[0])):
         d = 0.0
     se = float(np.hypot(a[1], b[1]))
-    return float(d), se, bool(np.isfinite(se) and abs(d) > 2 * se)
+    out = dict(d=float(d), se=se, t=np.nan, df=np.nan, p=np.nan, resolved=False)
+    if not (np.isfinite(se) and a[2] >= 2 and b[2] >= 2):
+        return out
+    if se == 0.0:                       # no scatter on either side: any difference is exact
+        out.update(p=0.0 if d != 0 else 1.0, resolved=d != 0)
+        return out
+    df = se ** 4 / (a[1] ** 4 / (a[2] - 1) + b[1] ** 4 / (b[2] - 1))
+    t = d / se
+    p = float(2 * stats.t.sf(abs(t), df))
+    out.update(t=float(t), df=float(df), p=p, resolved=bool(p < 1 - confidence))
+    return out
+
+
+def difference(a: tuple, b: tuple) -> tuple[float, float, bool]:
+    """(b - a, its standard error, resolved by Welch's t at CONFIDENCE) for two
+    (mean, se, n) tuples."""
+    w = welch(a, b)
+    return w["d"], w["se"], w["resolved"]
 
 
 def curve_mean_se(curves) -> tuple[np.ndarray, np.ndarray]:

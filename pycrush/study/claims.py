@@ -6,8 +6,9 @@ For a study that varies ``breakage.configuration`` (and nothing else), each clai
 on the ensemble means over the breakage seeds: the change from the fewest to the most
 fragments, d = m(45) - m(4) with se_d = sqrt(se_4^2 + se_45^2), is
 
-- **held** when it goes the claimed way and |d| > 2 se_d,
-- **contradicted** when it goes the other way and |d| > 2 se_d,
+- **held** when it goes the claimed way and Welch's t-test resolves it at 95 % (two-sided,
+  with its degrees of freedom; see pycrush.analysis.ensemble),
+- **contradicted** when it goes the other way, resolved alike,
 - **not resolved** otherwise (the seeds scatter more than the configurations differ),
 
 and whether the means change monotonically through the four configurations is reported
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.ensemble import mean_se
+from ..analysis.ensemble import CONFIDENCE, mean_se, welch
 
 # (headline key, claimed direction with more fragments, the claim in the paper's words)
 CLAIMS = (
@@ -42,7 +43,7 @@ def applies(keys: list[str]) -> bool:
     return list(keys) == [KEY]
 
 
-def _verdict(direction: str, d: float, se: float, one_seed: bool) -> str:
+def _verdict(direction: str, d: float, resolved: bool, one_seed: bool) -> str:
     if not np.isfinite(d):
         return "not defined"
     sign = {"increases": 1, "decreases": -1, "shifts": 0}[direction]
@@ -50,7 +51,7 @@ def _verdict(direction: str, d: float, se: float, one_seed: bool) -> str:
         if sign == 0:
             return ("held" if d != 0 else "not held") + " (one seed)"
         return ("held" if np.sign(d) == sign else "contradicted") + " (one seed)"
-    if not (abs(d) > 2 * se):
+    if not resolved:
         return "not resolved"
     if sign == 0:
         return "held"
@@ -59,8 +60,8 @@ def _verdict(direction: str, d: float, se: float, one_seed: bool) -> str:
 
 def evaluate(runs: dict[int, list[dict]]) -> list[dict]:
     """``runs``: {fragments per breakage: [headline dict of each seed]}. One row per claim:
-    claim, key, direction, per-configuration (mean, se, n), change (d, se), monotonic,
-    verdict."""
+    claim, key, direction, per-configuration (mean, se, n), change (d, se), p (Welch's
+    two-sided p-value of the change), monotonic, verdict."""
     order = sorted(runs)
     rows = []
     for key, direction, text in CLAIMS:
@@ -74,15 +75,15 @@ def evaluate(runs: dict[int, list[dict]]) -> list[dict]:
             rows.append(row)
             continue
         a, b = ens[order[0]], ens[order[-1]]
-        d = b[0] - a[0]
-        se = float(np.hypot(a[1], b[1]))
+        w = welch(a, b)
+        d, se = b[0] - a[0], w["se"]
         means = np.array([ens[n][0] for n in order])
         steps = np.sign(np.diff(means))
         monotonic = ("–" if len(order) < 3 or not np.all(np.isfinite(means)) else
                      "yes" if (np.all(steps > 0) or np.all(steps < 0)) else "no")
         one_seed = min(ens[n][2] for n in order) < 2
-        row.update(change=(float(d), se), monotonic=monotonic,
-                   verdict=_verdict(direction, d, se, one_seed))
+        row.update(change=(float(d), se), p=w["p"], monotonic=monotonic,
+                   verdict=_verdict(direction, d, w["resolved"], one_seed))
         rows.append(row)
     return rows
 
@@ -95,11 +96,14 @@ def claims_table(rows: list[dict], fragments: list[int]) -> str:
             return "–"
         return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g}"
     head = (["claim (more fragments per breakage:)"] + [f"{n} fragments" for n in fragments] +
-            [f"change {fragments[0]} → {fragments[-1]}", "monotonic", "verdict"])
+            [f"change {fragments[0]} → {fragments[-1]}", "p (Welch)", "monotonic",
+             f"verdict ({100 * CONFIDENCE:.0f} %)"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         d, se = r["change"]
         change = "–" if not np.isfinite(d) else (f"{d:+.3g} ± {se:.2g}" if np.isfinite(se) else f"{d:+.3g}")
+        p = r.get("p", np.nan)
         lines.append("| " + " | ".join([r["claim"]] + [pm(r["values"][n]) for n in fragments] +
-                                       [change, r["monotonic"], r["verdict"]]) + " |")
+                                       [change, "–" if not np.isfinite(p) else f"{p:.2g}",
+                                        r["monotonic"], r["verdict"]]) + " |")
     return "\n".join(lines)

@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..analysis.ensemble import curve_mean_se, difference, mean_se
+from ..analysis.ensemble import CONFIDENCE, curve_mean_se, difference, mean_se
 from ..analysis.report import HEADLINE_NAMES, _table, headline
 from ..analysis.run import analyze_run, load_analysis
 from ..io.atomic import atomic_path
@@ -85,8 +85,10 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
                              f"{d:+.3g} ± {se:.2g}" + (" **resolved**" if resolved else ""))
             rows.append([f"{b} − {a}"] + cells)
         lines += ["## Differences between neighbouring variants", "",
-                  "A difference is resolved when it exceeds twice its standard error "
-                  "(sqrt(se_a² + se_b²)).", "",
+                  f"A difference (± sqrt(se_a² + se_b²)) is resolved when Welch's t-test, with "
+                  f"its degrees of freedom, gives a two-sided p below {1 - CONFIDENCE:.2g} "
+                  f"({100 * CONFIDENCE:.0f} % confidence; with 2 seeds a side the difference "
+                  f"must exceed 4-13 standard errors).", "",
                   _table(["difference"] + [HEADLINE_NAMES.get(k, k) for k in keys], rows), ""]
     lines += generations_section(variants, ens, analyses)
     if claims.applies(plan.keys):
@@ -146,7 +148,8 @@ def claims_section(plan: StudyPlan, heads: dict) -> list[str]:
     return ["## The paper's claims on the number of fragments", "",
             "Each claim checked on the ensemble means (± standard error) of the configurations; "
             "held / contradicted: the change from the fewest to the most fragments goes the "
-            "claimed / the other way by more than two standard errors (pycrush/study/claims.py).",
+            f"claimed / the other way and Welch's t-test resolves it at {100 * CONFIDENCE:.0f} % "
+            "confidence (p below; pycrush/study/claims.py).",
             "", claims.claims_table(rows, order), ""]
 
 

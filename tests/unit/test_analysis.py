@@ -209,6 +209,26 @@ def test_mass_diameter_is_the_size_of_the_mass():
     assert mass_diameter(1.1100294e-5, 2650.0) == pytest.approx(2e-3, rel=1e-6)
 
 
+def test_welch_matches_scipy_and_knows_its_degrees_of_freedom():
+    """resolved = Welch's two-sided p < 0.05, as scipy.stats.ttest_ind(equal_var=False) gives
+    it from the raw values; 2.5 standard errors resolve with 10 seeds a side, not with 2."""
+    from scipy import stats
+    from pycrush.analysis.ensemble import mean_se, welch
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(10, 1, 5), rng.normal(11.5, 2, 7)
+    w = welch(mean_se(x), mean_se(y))
+    ref = stats.ttest_ind(y, x, equal_var=False)
+    assert w["t"] == pytest.approx(ref.statistic, rel=1e-12)
+    assert w["p"] == pytest.approx(ref.pvalue, rel=1e-10)
+    assert w["resolved"] == (ref.pvalue < 0.05)
+    many = welch((0.0, 0.4, 10), (1.0, 0.4, 10))           # d = 1.77 se_d, df 18
+    assert not many["resolved"] and many["df"] == pytest.approx(18)
+    assert welch((0.0, 0.2, 10), (1.0, 0.2, 10))["resolved"]     # 3.5 se_d
+    two = welch((0.0, 0.2, 2), (1.0, 0.2, 2))                     # 3.5 se_d, df 2: p 0.07
+    assert not two["resolved"] and two["df"] == pytest.approx(2) and 0.05 < two["p"] < 0.1
+    assert not welch((0.0, np.nan, 1), (5.0, 0.1, 3))["resolved"]   # one seed: no test
+
+
 def test_ensemble_mean_and_se_match_the_textbook_and_round_off_is_no_difference():
     from pycrush.analysis.ensemble import difference, mean_se
     m, se, n = mean_se([1.0, 2.0, 4.0, None, float("nan")])
