@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
 HALT_EVERY = 10           # steps between the halt rule's evaluations inside LAMMPS
 END_TOLERANCE, END_CAP = 1, 2
+NO_CONTACT_RATIO = 1e100    # the rule's ratio with no contact in the group (its scale is 1e-300)
 
 
 def hold_masses(mass: np.ndarray, density: float, r_ref: float) -> np.ndarray:
@@ -152,6 +153,13 @@ class StaticHold:
                 if relax_steps >= b.hold_max_steps:
                     ended = END_CAP
                     break
+                if ratio > NO_CONTACT_RATIO:
+                    # a force on the group but no contact inside it: a member now touches a
+                    # particle that was not in the neighbourhood when it was taken (a
+                    # fragment that flew off and landed). Take the neighbourhood again;
+                    # left alone such holds ran to the cap (2 of 173 at paper scale)
+                    engine.set_halt(self._neighbourhood(ctx, growing_ids), b.hold_tolerance,
+                                    b.hold_speed_m_s, HALT_EVERY)
         engine.clear_halt()
         hook.book_growth_now(ctx)
         self._restore(ctx)

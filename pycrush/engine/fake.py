@@ -216,7 +216,10 @@ class FakeEngine:
         rows = np.isin(a.id, h["ids"])
         i, j, fn, _ = self._pair_contacts
         touching = fn[rows[i] & rows[j]] if len(i) else np.zeros(0)
-        mean_contact = float(np.mean(np.abs(touching))) if len(touching) else 0.0
+        # (as LAMMPS: the scale is every contact of the group, the walls' included)
+        walls = [fw[rows[r]] for r, fw, _ in self._wall_contacts.values() if len(r)]
+        touching = np.concatenate([np.abs(touching)] + [np.abs(w) for w in walls])
+        mean_contact = float(np.mean(touching)) if len(touching) else 0.0
         ratio = float(np.mean(np.linalg.norm(a.force[rows], axis=1))) / (mean_contact + 1e-300)
         free = rows.copy()
         free[i[fn > 0]] = free[j[fn > 0]] = False       # particles without a pair contact

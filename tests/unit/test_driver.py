@@ -300,6 +300,52 @@ def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path)
     assert d.atom_steps == trace.engine.atom_steps > 0
 
 
+class NoContactAtFirst(Hook):
+    """Makes the engine's halt rule report 'a force but no contact in the group' (the ratio
+    over the 1e-300 scale) for its first ``times`` measurements, as when a fragment that flew
+    off lands on a particle outside the hold's neighbourhood; records every set_halt."""
+    name = "no_contact"
+
+    def __init__(self, times: int):
+        self.times, self.groups, self.engine = times, [], None
+
+    def after_chunk(self, ctx, steps):
+        if self.engine is not None:
+            return
+        e = self.engine = ctx.engine
+        real_measure, real_set = e.halt_measure, e.set_halt
+
+        def measure():
+            ratio, speed = real_measure()
+            if self.times > 0:
+                self.times -= 1
+                return 1e295, speed
+            return ratio, speed
+
+        def set_halt(ids, *a, **kw):
+            self.groups.append(np.array(ids))
+            return real_set(ids, *a, **kw)
+        e.halt_measure, e.set_halt = measure, set_halt
+
+
+def test_a_hold_whose_group_has_no_contact_takes_its_neighbourhood_again(tmp_path):
+    """While the halt rule sees a force on the group but no contact inside it, the hold
+    takes the neighbourhood again (fragments and every particle touching them now) instead
+    of waiting for the cap; once the rule reads a ratio again, the hold ends on it."""
+    probe = NoContactAtFirst(times=3)
+    cfg = _grain_cfg(expansion="static_solve", hold_ramp_steps=200, hold_tolerance=0.05,
+                     hold_max_steps=100_000)
+    d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K, hooks=[probe])
+    d.run()
+    ch = read_table(tmp_path / "results.h5", "checks")
+    holds = ch["broken"] > 0
+    assert holds.sum() >= 1 and probe.times == 0
+    # the first hold: one group at the end of the growth, then one per 'no contact' reading
+    assert len(probe.groups) >= 1 + 3
+    assert np.all(ch["hold_end"][holds] == 1)                     # none reached the cap
+    assert np.all(ch["relax_steps"][holds] < 100_000)
+
+
 def test_loading_mass_scaling_keeps_physical_masses_and_the_step(tmp_path):
     """[numerics].mass_scaling_fraction = d_s / d_min: a fragment of mass diameter d < d_s
     integrates with m (d_s / d)^2, its physical mass kept per atom; the time step never
