@@ -376,8 +376,8 @@ class BreakageHook(Hook):
         """Everything needed to continue exactly as an uninterrupted run (JSON-ready)."""
         return dict(rng=self.rng.bit_generator.state, next_id=self.next_id, mass_min=self.mass_min,
                     mass_total0=self.mass_total0, radius_min0=self.radius_min0,
-                    next_check=self.next_check, next_update=self.next_update, events=self.events,
-                    checks=self.checks, growing=[self._batch_state(b) for b in self.growing],
+                    next_check=self.next_check, next_update=self.next_update,
+                    events=_columns(self.events), checks=_columns(self.checks), growing=[self._batch_state(b) for b in self.growing],
                     ended=[self._batch_state(b) for b in self.ended])
 
     def _batch_state(self, b: dict) -> dict:
@@ -397,8 +397,7 @@ class BreakageHook(Hook):
         self.next_id, self.mass_min = st["next_id"], st["mass_min"]
         self.mass_total0, self.radius_min0 = st["mass_total0"], st["radius_min0"]
         self.next_check, self.next_update = st["next_check"], st["next_update"]
-        self.events = [dict(e) for e in st["events"]]
-        self.checks = [dict(c) for c in st["checks"]]
+        self.events, self.checks = _rows(st["events"]), _rows(st["checks"])
         self.growing = [self._batch_from_state(b) for b in st["growing"]]
         self.ended = [self._batch_from_state(b) for b in st["ended"]]
         self._floor = None
@@ -411,3 +410,22 @@ class BreakageHook(Hook):
         if self.checks:
             out["checks"] = {k: np.array([c[k] for c in self.checks]) for k in CHECK_UNITS}
         return out
+
+
+def _columns(rows: list[dict]) -> dict | list:
+    """Rows of equal keys as {key: [values]} for the checkpoint (the keys once, not once a
+    row: checkpoint.json of a paper-scale run was 2.1 MB by 12 % strain, mostly check rows);
+    rows with other key sets as they are."""
+    if not rows or any(r.keys() != rows[0].keys() for r in rows):
+        return list(rows)
+    return {"columns": {k: [r[k] for r in rows] for k in rows[0]}}
+
+
+def _rows(state: dict | list) -> list[dict]:
+    """The inverse of :func:`_columns` (and a checkpoint written before it: a list)."""
+    if isinstance(state, dict):
+        cols = state["columns"]
+        keys = list(cols)
+        return [dict(zip(keys, values)) for values in zip(*(cols[k] for k in keys))]
+    return [dict(r) for r in state]
+

@@ -416,3 +416,14 @@ def test_the_dense_compression_record_agrees_with_the_snapshots(tmp_path):
     assert len(between) >= 0.8 / 0.01 - 1                      # one row per 0.01 mm at least
     assert np.all(np.diff(rec["displacement"]) >= 0)
     assert np.max(np.diff(rec["displacement"])) < 2 * 0.01e-3   # no gap beyond one chunk
+
+
+def test_checkpoint_rows_are_stored_by_column_and_old_lists_still_load():
+    from pycrush.breakage.hook import _columns, _rows
+    rows = [dict(step=1, force=0.5, in_hold=0), dict(step=7, force=1e-300, in_hold=1)]
+    packed = _columns(rows)
+    assert packed == {"columns": {"step": [1, 7], "force": [0.5, 1e-300], "in_hold": [0, 1]}}
+    assert _rows(json.loads(json.dumps(packed))) == rows          # exact through JSON
+    assert _rows(rows) == rows and _rows(_columns([])) == []      # a former checkpoint: lists
+    mixed = [dict(a=1), dict(b=2)]
+    assert _columns(mixed) == mixed and _rows(_columns(mixed)) == mixed
