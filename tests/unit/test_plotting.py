@@ -116,3 +116,25 @@ def test_an_axis_spanning_less_than_a_decade_keeps_labels():
     fig.canvas.draw()
     labels = _labels(fig.axes[0].xaxis)
     assert len(labels) >= 2 and "20" in labels, labels
+
+
+@pytest.mark.parametrize("name", ["relative_breakage_strain", "particle_stress_strain", "relative_breakage"])
+def test_study_bands_are_drawn_against_strain_or_stress(name):
+    """The study's ensemble bands: B_r and particle stress also against the axial strain (as
+    the paper draws them), in %, on a linear axis."""
+    from pycrush.analysis.ensemble import curve_mean_se
+    from pycrush.plotting import ensemble
+    runs = [synthetic_analysis(seed=s)["series"] for s in (0, 1)]
+    ens = {"v": {k: curve_mean_se([r[k] for r in runs]) for k in runs[0]}}
+    ens["v"]["runs"] = 2
+    fig = ensemble.FIGURES[name](ens)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    if name.endswith("_strain"):
+        assert ax.get_xscale() == "linear" and "strain [%]" in ax.get_xlabel()
+        x = ax.lines[0].get_xdata()
+        assert x.max() == pytest.approx(22.0)                     # 0.22 -> 22 %
+    else:
+        assert ax.get_xscale() == "log" and "sigma_v" in ax.get_xlabel()
+    assert len(_labels(ax.xaxis)) >= 2 and len(_labels(ax.yaxis)) >= 2
+    plots._plt().close(fig)
