@@ -172,19 +172,23 @@ class BreakageHook(Hook):
         over-estimates the work: a conservative energy budget. Only ends of particles this rank
         owns count, so the sum over ranks counts every contact end once."""
         batches = self.growing + self.ended
+        if not batches:
+            return np.zeros(0)
         mine = ends.owned
         ids, force = ends.pid[mine], ends.force[mine]
-        work = np.zeros(len(batches))
-        for n, batch in enumerate(batches):
+        dr = []
+        for batch in batches:
             r_set = batch.get("r_set", batch["r0"])
-            dr = r_set - batch.get("r_done", batch["r0"])
+            dr.append(r_set - batch.get("r_done", batch["r0"]))
             batch["r_done"] = r_set
-            order = np.argsort(batch["ids"])
-            k = np.clip(np.searchsorted(batch["ids"][order], ids), 0, len(order) - 1)
-            hit = batch["ids"][order][k] == ids
-            f_sum = np.bincount(order[k[hit]], weights=force[hit], minlength=len(order))
-            work[n] = float(np.sum(dr * f_sum))
-        return work
+        # every batch at once (a fragment is in one batch only): one sort, one search
+        frag = np.concatenate([b["ids"] for b in batches])
+        owner = np.repeat(np.arange(len(batches)), [len(b["ids"]) for b in batches])
+        order = np.argsort(frag)
+        k = np.clip(np.searchsorted(frag[order], ids), 0, len(order) - 1)
+        hit = frag[order][k] == ids
+        f_sum = np.bincount(order[k[hit]], weights=force[hit], minlength=len(frag))
+        return np.bincount(owner, weights=np.concatenate(dr) * f_sum, minlength=len(batches))
 
     def _book_growth(self, ctx: StageContext, work: np.ndarray) -> None:
         for batch, w in zip(self.growing + self.ended, work):

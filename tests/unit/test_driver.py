@@ -427,3 +427,29 @@ def test_checkpoint_rows_are_stored_by_column_and_old_lists_still_load():
     assert _rows(rows) == rows and _rows(_columns([])) == []      # a former checkpoint: lists
     mixed = [dict(a=1), dict(b=2)]
     assert _columns(mixed) == mixed and _rows(_columns(mixed)) == mixed
+
+
+def test_growth_work_per_batch_is_radius_gained_times_contact_force():
+    """Each batch's growth work since the last check: sum over its fragments of the radius
+    gained times the sum of the normal forces on that fragment's contact ends (this rank's
+    ends only); computed for all batches at once, checked against the per-fragment sum."""
+    from types import SimpleNamespace
+    from pycrush.breakage.hook import BreakageHook
+    rng = np.random.default_rng(5)
+    batches = []
+    for n, first in enumerate((10, 20, 40)):
+        ids = np.arange(first, first + 4 + n)
+        r0 = rng.uniform(1e-4, 2e-4, len(ids))
+        batches.append(dict(ids=ids, r0=r0, r_done=r0 + 1e-6, r_set=r0 + 5e-6 * (n + 1)))
+    pid = rng.choice(np.arange(5, 50), 300)
+    ends = SimpleNamespace(pid=pid, force=rng.uniform(0, 10, 300), owned=rng.random(300) < 0.8)
+    expected = []
+    for b in batches:
+        dr = b["r_set"] - b["r_done"]
+        f = [ends.force[ends.owned & (ends.pid == i)].sum() for i in b["ids"]]
+        expected.append(float(np.dot(dr, f)))
+    hook = SimpleNamespace(growing=batches[:2], ended=batches[2:])
+    work = BreakageHook._growth_increment(hook, ends)
+    assert work == pytest.approx(expected, rel=1e-12) and min(expected) > 0
+    assert all(np.array_equal(b["r_done"], b["r_set"]) for b in batches)   # booked once
+    assert np.all(BreakageHook._growth_increment(hook, ends) == 0)
