@@ -13,8 +13,9 @@ ensemble over breakage seeds on the same prepared specimen. For B_r, alpha, the 
 events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, averaged over
 the loading snapshots per run; the largest difference at one snapshot is shown too, but being
 the largest of many it is not starred) the table
-gives the change of the ensemble mean against the default and its standard error; a
-parameter is converged when every change is within two standard errors.
+gives the change of the ensemble mean against the default, its standard error and Welch's
+p (the study reports' test); a parameter is converged when no change is resolved at 95 %
+(and the standard errors are below the effect one wants to rule out: say which).
 Writes convergence.json and, with --doc NAME, docs/convergence-<NAME>.md (the table, with date
 and machine) and docs/convergence-<NAME>.png (mean e-log sigma and B_r curves of every variant).
 """
@@ -30,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ensemble import load_base, curve_difference, difference, fmt, run_variants, summarize
+from ensemble import (load_base, curve_difference, difference, fmt, run_variants, summarize,
+                      welch_difference)
 
 KEYS = ("B_r", "alpha", "events", "p_y_MPa")
 
@@ -112,7 +114,9 @@ def main(argv=None) -> int:
               f"specimen (the default: {seeds['default']}), measured {datetime.date.today()} on {platform.node()} "
               f"({platform.machine()}, {os.cpu_count()} cores), lammps {lammps_version()}, "
               f"expansion = {expansion_of(base)}. Change of the ensemble mean against the "
-              f"default, ± its standard error; * marks a change beyond two standard errors.")
+              f"default, ± its standard error, and Welch's two-sided p; * marks a change "
+              f"resolved at 95 % (p < 0.05), which with {args.seeds} seeds a side needs about "
+              f"{t_critical(args.seeds):.2g} standard errors.")
     steps = {name: step_counts(work, name, seeds[name]) for name in variants}
     lines = [header, "", "| variant | runs | " + " | ".join(f"Δ {k}" for k in KEYS) +
              " | Δ mean log10 σ_v at same e | largest Δlog10 σ_v at one snapshot | "
@@ -129,13 +133,12 @@ def main(argv=None) -> int:
         cells = []
         out[name] = {}
         for k in KEYS:
-            d, se = difference(ref, s, k)
-            out[name][k] = (d, se)
-            flag = "*" if np.isfinite(se) and abs(d) > 2 * se else ""
-            cells.append(fmt(d, se) + flag)
-        d, se = difference(ref, s, "log_stress_mean")
-        out[name]["log_stress_mean"] = (d, se)
-        cells.append(fmt(d, se) + ("*" if np.isfinite(se) and abs(d) > 2 * se else ""))
+            d, se, pv = welch_difference(ref, s, k)
+            out[name][k] = (d, se, pv)
+            cells.append(cell(d, se, pv))
+        d, se, pv = welch_difference(ref, s, "log_stress_mean")
+        out[name]["log_stress_mean"] = (d, se, pv)
+        cells.append(cell(d, se, pv))
         d, se = curve_difference(ref, s)
         out[name]["log_stress_curve_largest"] = (d, se)
         cells.append(fmt(d, se))
@@ -149,6 +152,19 @@ def main(argv=None) -> int:
         Path(f"docs/convergence-{args.doc}.md").write_text(text + "\n")
         plot(results, variants, Path(f"docs/convergence-{args.doc}.png"), base)
     return 0
+
+
+def t_critical(seeds: int) -> float:
+    """Two-sided 95 % Student's t for two equal ensembles of equal scatter."""
+    from scipy import stats
+    return float(stats.t.ppf(0.975, max(1, 2 * seeds - 2)))
+
+
+def cell(d: float, se: float, p: float) -> str:
+    """A difference, its standard error and Welch's p; * where resolved at 95 %."""
+    if not np.isfinite(p):
+        return fmt(d, se)
+    return f"{fmt(d, se)}, p {p:.2g}" + ("*" if p < 0.05 else "")
 
 
 def step_counts(work: Path, name: str, seeds: int) -> str:

@@ -172,6 +172,9 @@ def mean_se(values) -> tuple[float, float]:
 def summarize(results: dict, name: str, keys=METRICS) -> dict:
     rows = [r for (n, _), r in results.items() if n == name and "failed" not in r]
     out = {k: mean_se([r[k] for r in rows]) for k in keys}
+    # how many finite values each mean rests on (Welch's t needs them)
+    out["counts"] = {k: int(np.isfinite(np.asarray([r[k] for r in rows], float)).sum())
+                     for k in keys}
     # the e-log sigma curve: the plates' displacement fixes e at every snapshot (mass is
     # conserved), so two curves differ in the stress reached at the same e: compare
     # log10(sigma_v) snapshot by snapshot (the consolidation point left out)
@@ -184,6 +187,7 @@ def summarize(results: dict, name: str, keys=METRICS) -> dict:
         # standard error (the largest difference over ten snapshots is picked from noise and
         # exceeds two of its standard errors far more often than 5 % of the time)
         out["log_stress_mean"] = mean_se(c.mean(axis=1))
+        out["counts"]["log_stress_mean"] = len(c)
     out["runs"] = len(rows)
     out["failed"] = [r["failed"] for (n, _), r in results.items() if n == name and "failed" in r]
     return out
@@ -193,6 +197,16 @@ def difference(a: dict, b: dict, key: str) -> tuple[float, float]:
     """(b - a, its standard error) of the ensemble means."""
     (ma, sa), (mb, sb) = a[key], b[key]
     return mb - ma, float(np.hypot(sa, sb))
+
+
+def welch_difference(a: dict, b: dict, key: str) -> tuple[float, float, float]:
+    """(b - a, its standard error, Welch's two-sided p) of two summaries' means: the test the
+    study reports use (pycrush.analysis.ensemble.welch), so that a benchmark's verdict and a
+    report's agree; p is nan where a side has fewer than two values."""
+    from pycrush.analysis.ensemble import welch
+    (ma, sa), (mb, sb) = a[key], b[key]
+    w = welch((ma, sa, a["counts"].get(key, 0)), (mb, sb, b["counts"].get(key, 0)))
+    return w["d"], w["se"], w["p"]
 
 
 def curve_difference(a: dict, b: dict) -> tuple[float, float]:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ensemble import difference, fmt, load_base, run_variants, summarize
+from ensemble import fmt, load_base, run_variants, summarize, welch_difference
 
 VARIANTS = {
     "static_solve": {"breakage": {"expansion": "static_solve"}},
@@ -149,13 +149,15 @@ def render(summary: dict, args, base: dict) -> str:
         if k not in summary[ref]:
             continue
         lines.append(f"| {k} | " + " | ".join(fmt(*summary[n][k]) for n in names) + " |")
-    lines += ["", f"Differences against {ref} (resolved: beyond 2 standard errors):", ""]
+    lines += ["", f"Differences against {ref} (± standard error, Welch's p; resolved: p < 0.05):",
+              ""]
     for n in names[1:]:
         parts = []
         for k in ("events", "B_r", "alpha", "p_y_MPa", "log_stress_mean"):
             if k in summary[n] and k in summary[ref]:
-                d, se = difference(summary[ref], summary[n], k)
-                parts.append(f"{k} {d:+.3g} ± {se:.2g}{' (resolved)' if abs(d) > 2 * se else ''}")
+                d, se, pv = welch_difference(summary[ref], summary[n], k)
+                parts.append(f"{k} {d:+.3g} ± {se:.2g}, p {pv:.2g}"
+                             f"{' (resolved)' if pv < 0.05 else ''}")
         lines.append(f"- {n}: " + "; ".join(parts))
     return "\n".join(lines) + "\n"
 

@@ -1,17 +1,23 @@
 """The paper's specimen at the default: what a run costs, and where the time goes.
 
-    .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1]
-                                               [--out DIR] [--doc]
+    .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1 2]
+                                               [--strain 0.25] [--jobs 1] [--out DIR] [--doc]
 
 From one prepared specimen of ``inputs/self_organization.toml`` (845 grains, D 60 x H 15 mm,
-the paper's table), one compression per fragment configuration at the default (breakage
-seed 1: a cost measurement, not an ensemble). Per run: wall time, steps with the plates held
-against moving, atom-steps per second, the share of wall time outside LAMMPS' ``run`` (the
-Python layer), the share of holds ended on the tolerance, events, particles, run folder size;
-particles and time step against strain are plotted. ``--ranks 2`` runs each under
-``mpiexec -n 2`` (LAMMPS' own domain decomposition).
+the paper's table), one compression per fragment configuration and rank count at the default
+(breakage seed 1: a cost measurement, not an ensemble). Per run: wall time, steps with the
+plates held against moving, atom-steps per second, the share of wall time outside LAMMPS'
+``run`` (the Python layer), the share of holds ended on the tolerance, events, particles, run
+folder size; particles, time step and wall time against strain are plotted. ``--ranks 1 2``
+runs each configuration on 1 and on 2 MPI ranks (``mpiexec -n 2``: LAMMPS' own domain
+decomposition) and reports the speed-up measured in the same invocation. ``--strain`` stops the
+compression early (the displacement is that fraction of the specimen's nominal height), for a
+measurement of where the time goes that fits a working session; the table says how far each run
+went. ``--jobs 2`` runs two compressions at once (one per core, as a study with ``--jobs 2``
+does); the table says so, since two runs share the memory bus.
 
-With --doc it writes docs/paper-scale.md (table, date, machine) and docs/paper-scale.png.
+With --doc it writes docs/paper-scale-table.md (table, date, machine) and
+docs/paper-scale.png; docs/paper-scale.md explains them.
 """
 from __future__ import annotations
 
@@ -22,8 +28,9 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,80 +46,113 @@ def run(toml: Path, out: Path, specimen: Path, ranks: int) -> float:
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks)] + cmd
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    with open(out.with_suffix(".log"), "w") as log:
+        subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT)
     return time.perf_counter() - t0
 
 
 def measure(out: Path, wall: float) -> dict:
+    """What one finished run cost, from its run folder."""
     from pycrush.io.store import read_table
     summary = json.loads((out / "summary.json").read_text())
     comp = summary["stages"]["compress"]
     h5 = out / "results.h5"
     c, ch = read_table(h5, "compression"), read_table(h5, "checks")
     steps = float(c["step"][-1] - c["step"][0])
-    held = float(ch["hold_steps"].sum()) if "hold_steps" in ch else np.nan
-    holds = ch["hold_steps"] > 0 if "hold_steps" in ch else np.zeros(0, bool)
+    hold = ch["hold_steps"] > 0
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     return dict(wall=wall, events=int(summary["events"]), particles=int(c["particles"][-1]),
-                steps=steps, held=held, moving=steps - held, holds=int(holds.sum()),
-                on_tolerance=float(np.mean(ch["hold_end"][holds] == 1)) if holds.any() else np.nan,
+                strain_reached=float(c["strain"][-1]), steps=steps,
+                held=float(ch["hold_steps"].sum()), moving=steps - float(ch["hold_steps"].sum()),
+                holds=int(hold.sum()), capped=int(np.sum(ch["hold_end"][hold] == 2)),
+                on_tolerance=float(np.mean(ch["hold_end"][hold] == 1)) if hold.any() else np.nan,
                 atom_steps_per_s=comp["atom_steps_per_s"],
                 outside_lammps=1.0 - comp["lammps_run_time_since_start"] / comp["wall_time"],
                 strain=c["strain"].tolist(), n=c["particles"].tolist(), dt=c["timestep"].tolist(),
-                folder_mb=size / 1e6)
+                wall_at=(c["wall_time"] - c["wall_time"][0]).tolist(), folder_mb=size / 1e6)
+
+
+def configure(path: str, configuration: int, strain: float | None) -> dict:
+    data = load_base(path, configuration)
+    if strain is not None:
+        comp = data.setdefault("compression", {})
+        comp["displacement_mm"] = strain * data["specimen"]["height_mm"]
+    return data
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", default=str(HERE / "inputs/self_organization.toml"))
     p.add_argument("--configurations", type=int, nargs="*", default=[4, 9, 21, 45])
-    p.add_argument("--ranks", type=int, default=1)
+    p.add_argument("--ranks", type=int, nargs="*", default=[1])
+    p.add_argument("--strain", type=float, default=None,
+                   help="compress to this strain of the nominal height (default: the file's "
+                        "displacement)")
+    p.add_argument("--jobs", type=int, default=1, help="compressions run at once")
     p.add_argument("--out", default=None)
     p.add_argument("--doc", action="store_true")
     args = p.parse_args(argv)
+    if args.strain is not None and not 0.0 < args.strain <= 0.5:
+        p.error(f"--strain: {args.strain} is outside (0, 0.5]")
     import tomli_w
     work = Path(args.out or tempfile.mkdtemp(prefix="pycrush-paper-"))
     work.mkdir(parents=True, exist_ok=True)
-    base = load_base(args.config, 4)
-    specimen = prepare_specimen(base, work)
-    rows = {}
-    for c in args.configurations:
-        data = load_base(args.config, c)
-        toml = work / f"c{c}_r{args.ranks}.toml"
-        toml.write_text(tomli_w.dumps(data))
-        out = work / f"c{c}_r{args.ranks}"
-        done = out / "paper_scale.json"
+    specimen = prepare_specimen(load_base(args.config, 4), work)
+    tag = "" if args.strain is None else f"_e{round(1000 * args.strain)}"
+
+    def one(case):
+        c, ranks = case
+        name = f"c{c}_r{ranks}{tag}"
+        out, done = work / name, work / f"{name}.json"
         if done.is_file():
-            rows[c] = json.loads(done.read_text())
-        else:
-            rows[c] = measure(out, run(toml, out, specimen, args.ranks))
-            done.write_text(json.dumps(rows[c]))
-        r = rows[c]
-        print(f"# {c} fragments, {args.ranks} rank(s): {r['wall']:.0f} s, {r['events']} events, "
-              f"{r['particles']} particles, held {r['held']:.3g} / moving {r['moving']:.3g} steps, "
-              f"{r['atom_steps_per_s']:.3g} atom-steps/s, {100 * r['outside_lammps']:.0f} % outside LAMMPS",
-              flush=True)
+            return case, json.loads(done.read_text())
+        toml = work / f"{name}.toml"
+        toml.write_text(tomli_w.dumps(configure(args.config, c, args.strain)))
+        row = measure(out, run(toml, out, specimen, ranks))
+        done.write_text(json.dumps(row))
+        print(f"# {c} fragments, {ranks} rank(s): {row['wall']:.0f} s to "
+              f"{100 * row['strain_reached']:.1f} % strain, {row['events']} events, "
+              f"{row['particles']} particles, held {row['held']:.3g} / moving "
+              f"{row['moving']:.3g} steps, {row['atom_steps_per_s']:.3g} atom-steps/s, "
+              f"{100 * row['outside_lammps']:.0f} % outside LAMMPS", flush=True)
+        return case, row
+
+    cases = [(c, r) for c in args.configurations for r in args.ranks]
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        rows = dict(pool.map(one, cases))
     text = render(rows, args)
     print(text)
     if args.doc:
-        (HERE / "docs/paper-scale.md").write_text(text)
+        (HERE / "docs/paper-scale-table.md").write_text(text)
         plot(rows, HERE / "docs/paper-scale.png")
     return 0
 
 
 def render(rows: dict, args) -> str:
     machine = f"{platform.machine()}, {os.cpu_count()} cores"
+    how = ("to the file's displacement" if args.strain is None
+           else f"to {100 * args.strain:g} % strain (nominal height)")
     lines = ["# The paper's specimen at the default: cost per configuration", "",
-             f"`benchmarks/paper_scale.py` on {datetime.date.today()}, {machine}, {args.ranks} "
-             f"MPI rank(s); one run per configuration (breakage seed 1: costs, not an ensemble).", "",
-             "| fragments | wall [min] | events | particles | steps held | steps moving | holds "
-             "on tolerance | atom-steps/s | outside LAMMPS | run folder [MB] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for c, r in rows.items():
-        lines.append(f"| {c} | {r['wall'] / 60:.1f} | {r['events']} | {r['particles']} | "
-                     f"{r['held']:.3g} | {r['moving']:.3g} | {100 * r['on_tolerance']:.0f} % | "
+             f"`benchmarks/paper_scale.py` on {datetime.date.today()}, {machine}; compressed {how}; "
+             f"one run per configuration and rank count (breakage seed 1: costs, not an "
+             f"ensemble); {args.jobs} compression(s) at a time.", "",
+             "| fragments | ranks | strain reached | wall [min] | events | particles | steps held "
+             "| steps moving | holds (capped) | holds on tolerance | atom-steps/s | outside LAMMPS "
+             "| run folder [MB] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (c, ranks), r in rows.items():
+        lines.append(f"| {c} | {ranks} | {100 * r['strain_reached']:.1f} % | {r['wall'] / 60:.1f} | "
+                     f"{r['events']} | {r['particles']} | {r['held']:.3g} | {r['moving']:.3g} | "
+                     f"{r['holds']} ({r['capped']}) | {100 * r['on_tolerance']:.0f} % | "
                      f"{r['atom_steps_per_s']:.3g} | {100 * r['outside_lammps']:.0f} % | "
                      f"{r['folder_mb']:.0f} |")
+    for c in dict.fromkeys(c for c, _ in rows):
+        one = rows.get((c, 1))
+        for ranks in sorted({r for cc, r in rows if cc == c and r > 1}):
+            if one is not None:
+                lines.append(f"\n{c} fragments, {ranks} ranks against 1: wall {one['wall'] / rows[(c, ranks)]['wall']:.2f}x"
+                             f" faster (events {rows[(c, ranks)]['events']} vs {one['events']}: the "
+                             f"trajectories differ, a decomposition changes round-off).")
     return "\n".join(lines) + "\n"
 
 
@@ -120,17 +160,20 @@ def plot(rows: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
-    for c, r in rows.items():
-        a.plot(r["strain"], r["n"], marker="o", label=f"{c} fragments")
+    fig, (a, b, w) = plt.subplots(1, 3, figsize=(12, 3.5))
+    for (c, ranks), r in rows.items():
+        label = f"{c} fragments, {ranks} rank{'s' if ranks > 1 else ''}"
+        a.plot(r["strain"], r["n"], marker="o", label=label)
         b.plot(r["strain"], r["dt"], marker="o")
-    a.set_xlabel("strain [-]")
+        w.plot(r["strain"], np.array(r["wall_at"]) / 60, marker="o")
     a.set_ylabel("particles")
     a.set_yscale("log")
-    a.legend()
-    b.set_xlabel("strain [-]")
+    a.legend(fontsize=7)
     b.set_ylabel("loading time step [s]")
     b.set_yscale("log")
+    w.set_ylabel("wall time of the compression [min]")
+    for ax in (a, b, w):
+        ax.set_xlabel("strain [-]")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
 
