@@ -217,7 +217,7 @@ class BreakageSection:
                                        "below which a relaxation ends")
     relax_max_s: float = _spec(4e-4, lo=0.0, lo_open=True,
                                doc="quasi_static: longest relaxation after one increment [s]")
-    hold_ramp_steps: int = _spec(2000, lo=10, hi=10_000_000,
+    hold_ramp_steps: int = _spec(1000, lo=10, hi=10_000_000,
                                  doc="static_solve: steps (at the original grains' step) over which "
                                      "new fragments grow from inscribed to final radius")
     hold_tolerance: float = _spec(0.01, lo=0.0, hi=1.0, lo_open=True,
