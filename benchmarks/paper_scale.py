@@ -1,7 +1,8 @@
 """The paper's specimen at the default: what a run costs, and where the time goes.
 
     .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1 2]
-                                               [--strain 0.25] [--jobs 1] [--out DIR] [--doc]
+                                               [--strain 0.25] [--minutes M] [--jobs 1]
+                                               [--out DIR] [--doc]
 
 From one prepared specimen of ``inputs/self_organization.toml`` (845 grains, D 60 x H 15 mm,
 the paper's table), one compression per fragment configuration and rank count at the default
@@ -13,7 +14,10 @@ runs each configuration on 1 and on 2 MPI ranks (``mpiexec -n 2``: LAMMPS' own d
 decomposition) and reports the speed-up measured in the same invocation. ``--strain`` stops the
 compression early (the displacement is that fraction of the specimen's nominal height), for a
 measurement of where the time goes that fits a working session; the table says how far each run
-went. ``--jobs 2`` runs two compressions at once (one per core, as a study with ``--jobs 2``
+went; ``--minutes M`` stops a compression after M minutes of wall time and reports it to its
+last snapshot (marked "stopped": where a configuration cannot reach the strain in a session,
+the table still says how far it got and at what time step). ``--jobs 2`` runs two
+compressions at once (one per core, as a study with ``--jobs 2``
 does); the table says so, since two runs share the memory bus.
 
 With --doc it writes docs/paper-scale-table.md (table, date, machine) and
@@ -26,6 +30,7 @@ import datetime
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
 import time
@@ -40,34 +45,55 @@ from ensemble import load_base, prepare_specimen
 HERE = Path(__file__).resolve().parent.parent
 
 
-def run(toml: Path, out: Path, specimen: Path, ranks: int) -> float:
+def run(toml: Path, out: Path, specimen: Path, ranks: int, minutes: float | None) -> tuple[float, bool]:
+    """Wall time of one compression and whether it finished; a run still going after
+    ``minutes`` is interrupted (as Ctrl-C does: its tables keep every snapshot so far)."""
     cmd = [sys.executable, "-m", "pycrush.cli", "run", str(toml), "-o", str(out), "--overwrite",
            "-q", "--from-specimen", str(specimen)]
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks)] + cmd
     t0 = time.perf_counter()
     with open(out.with_suffix(".log"), "w") as log:
-        subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT)
-    return time.perf_counter() - t0
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            rc = proc.wait(timeout=None if minutes is None else 60.0 * minutes)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=120)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            return time.perf_counter() - t0, False
+    if rc != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed (exit {rc}); see {out.with_suffix('.log')}")
+    return time.perf_counter() - t0, True
 
 
-def measure(out: Path, wall: float) -> dict:
-    """What one finished run cost, from its run folder."""
+def measure(out: Path, wall: float, finished: bool = True) -> dict:
+    """What one run cost, from its run folder. A run stopped before its end is measured to
+    its last snapshot (wall time to it; atom-steps/s and the Python share need the run's
+    own summary, so they are nan)."""
     from pycrush.io.store import read_table
     summary = json.loads((out / "summary.json").read_text())
-    comp = summary["stages"]["compress"]
     h5 = out / "results.h5"
     c, ch = read_table(h5, "compression"), read_table(h5, "checks")
+    if not finished:
+        keep = ch["check_time"] <= c["time"][-1] * (1 + 1e-12)
+        ch = {k: v[keep] for k, v in ch.items()}
     steps = float(c["step"][-1] - c["step"][0])
     hold = ch["hold_steps"] > 0
+    held = float(ch["hold_steps"].sum())
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    return dict(wall=wall, events=int(summary["events"]), particles=int(c["particles"][-1]),
-                strain_reached=float(c["strain"][-1]), steps=steps,
-                held=float(ch["hold_steps"].sum()), moving=steps - float(ch["hold_steps"].sum()),
+    comp = summary["stages"].get("compress", {}) if finished else {}
+    return dict(wall=wall if finished else float(c["wall_time"][-1] - c["wall_time"][0]),
+                finished=finished, events=int(c["events"][-1]), particles=int(c["particles"][-1]),
+                strain_reached=float(c["strain"][-1]), steps=steps, held=held, moving=steps - held,
                 holds=int(hold.sum()), capped=int(np.sum(ch["hold_end"][hold] == 2)),
                 on_tolerance=float(np.mean(ch["hold_end"][hold] == 1)) if hold.any() else np.nan,
-                atom_steps_per_s=comp["atom_steps_per_s"],
-                outside_lammps=1.0 - comp["lammps_run_time_since_start"] / comp["wall_time"],
+                atom_steps_per_s=comp.get("atom_steps_per_s", np.nan),
+                outside_lammps=(1.0 - comp["lammps_run_time_since_start"] / comp["wall_time"])
+                if comp else np.nan,
                 strain=c["strain"].tolist(), n=c["particles"].tolist(), dt=c["timestep"].tolist(),
                 wall_at=(c["wall_time"] - c["wall_time"][0]).tolist(), folder_mb=size / 1e6)
 
@@ -89,6 +115,9 @@ def main(argv=None) -> int:
                    help="compress to this strain of the nominal height (default: the file's "
                         "displacement)")
     p.add_argument("--jobs", type=int, default=1, help="compressions run at once")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="stop a compression after this wall time and report it to its last "
+                        "snapshot (default: no limit)")
     p.add_argument("--out", default=None)
     p.add_argument("--doc", action="store_true")
     args = p.parse_args(argv)
@@ -108,9 +137,10 @@ def main(argv=None) -> int:
             return case, json.loads(done.read_text())
         toml = work / f"{name}.toml"
         toml.write_text(tomli_w.dumps(configure(args.config, c, args.strain)))
-        row = measure(out, run(toml, out, specimen, ranks))
+        row = measure(out, *run(toml, out, specimen, ranks, args.minutes))
         done.write_text(json.dumps(row))
         print(f"# {c} fragments, {ranks} rank(s): {row['wall']:.0f} s to "
+              f"{'' if row['finished'] else 'its last snapshot at '}"
               f"{100 * row['strain_reached']:.1f} % strain, {row['events']} events, "
               f"{row['particles']} particles, held {row['held']:.3g} / moving "
               f"{row['moving']:.3g} steps, {row['atom_steps_per_s']:.3g} atom-steps/s, "
@@ -141,7 +171,8 @@ def render(rows: dict, args) -> str:
              "| run folder [MB] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (c, ranks), r in rows.items():
-        lines.append(f"| {c} | {ranks} | {100 * r['strain_reached']:.1f} % | {r['wall'] / 60:.1f} | "
+        stopped = "" if r.get("finished", True) else " (stopped)"
+        lines.append(f"| {c} | {ranks} | {100 * r['strain_reached']:.1f} %{stopped} | {r['wall'] / 60:.1f} | "
                      f"{r['events']} | {r['particles']} | {r['held']:.3g} | {r['moving']:.3g} | "
                      f"{r['holds']} ({r['capped']}) | {100 * r['on_tolerance']:.0f} % | "
                      f"{r['atom_steps_per_s']:.3g} | {100 * r['outside_lammps']:.0f} % | "
