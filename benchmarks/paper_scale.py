@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1 2]
                                                [--strain 0.25] [--minutes M] [--jobs 1]
-                                               [--out DIR] [--doc]
+                                               [--set SECTION.KEY=VALUE] [--out DIR] [--doc]
 
 From one prepared specimen of ``inputs/self_organization.toml`` (845 grains, D 60 x H 15 mm,
 the paper's table), one compression per fragment configuration and rank count at the default
@@ -17,7 +17,8 @@ measurement of where the time goes that fits a working session; the table says h
 went; ``--minutes M`` stops a compression after M minutes of wall time and reports it to its
 last snapshot (marked "stopped": where a configuration cannot reach the strain in a session,
 the table still says how far it got and at what time step). ``--jobs 2`` runs two
-compressions at once (one per core, as a study with ``--jobs 2``
+compressions at once; ``--set numerics.mass_scaling_fraction=1`` measures a speed knob
+(every run of the invocation gets it, the table header says so) (one per core, as a study with ``--jobs 2``
 does); the table says so, since two runs share the memory bus.
 
 With --doc it writes docs/paper-scale-table.md (table, date, machine) and
@@ -98,8 +99,27 @@ def measure(out: Path, wall: float, finished: bool = True) -> dict:
                 wall_at=(c["wall_time"] - c["wall_time"][0]).tolist(), folder_mb=size / 1e6)
 
 
-def configure(path: str, configuration: int, strain: float | None) -> dict:
+def parse_settings(items: list[str]) -> dict:
+    """``section.key=value`` (value as TOML: 1, 0.5, true, "text") -> {section: {key: value}}."""
+    import tomllib
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or not dot or not section or not name:
+            raise SystemExit(f"paper_scale.py: --set {item!r}: expected section.key=value")
+        try:
+            v = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            v = value.strip()
+        out.setdefault(section, {})[name] = v
+    return out
+
+
+def configure(path: str, configuration: int, strain: float | None, settings: dict | None = None) -> dict:
     data = load_base(path, configuration)
+    for section, values in (settings or {}).items():
+        data.setdefault(section, {}).update(values)
     if strain is not None:
         comp = data.setdefault("compression", {})
         comp["displacement_mm"] = strain * data["specimen"]["height_mm"]
@@ -118,6 +138,9 @@ def main(argv=None) -> int:
     p.add_argument("--minutes", type=float, default=None,
                    help="stop a compression after this wall time and report it to its last "
                         "snapshot (default: no limit)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="change a key of every run (e.g. numerics.mass_scaling_fraction=1); "
+                        "the runs and the table say so")
     p.add_argument("--out", default=None)
     p.add_argument("--doc", action="store_true")
     args = p.parse_args(argv)
@@ -127,7 +150,9 @@ def main(argv=None) -> int:
     work = Path(args.out or tempfile.mkdtemp(prefix="pycrush-paper-"))
     work.mkdir(parents=True, exist_ok=True)
     specimen = prepare_specimen(load_base(args.config, 4), work)
+    settings = parse_settings(args.set)
     tag = "" if args.strain is None else f"_e{round(1000 * args.strain)}"
+    tag += "".join(f"_{sec}.{k}-{v}" for sec, kv in sorted(settings.items()) for k, v in sorted(kv.items()))
 
     def one(case):
         c, ranks = case
@@ -136,7 +161,7 @@ def main(argv=None) -> int:
         if done.is_file():
             return case, json.loads(done.read_text())
         toml = work / f"{name}.toml"
-        toml.write_text(tomli_w.dumps(configure(args.config, c, args.strain)))
+        toml.write_text(tomli_w.dumps(configure(args.config, c, args.strain, settings)))
         row = measure(out, *run(toml, out, specimen, ranks, args.minutes))
         done.write_text(json.dumps(row))
         print(f"# {c} fragments, {ranks} rank(s): {row['wall']:.0f} s to "
@@ -165,7 +190,8 @@ def render(rows: dict, args) -> str:
     lines = ["# The paper's specimen at the default: cost per configuration", "",
              f"`benchmarks/paper_scale.py` on {datetime.date.today()}, {machine}; compressed {how}; "
              f"one run per configuration and rank count (breakage seed 1: costs, not an "
-             f"ensemble); {args.jobs} compression(s) at a time.", "",
+             f"ensemble); {args.jobs} compression(s) at a time"
+             + (f"; changed from the default: {', '.join(args.set)}" if args.set else "") + ".", "",
              "| fragments | ranks | strain reached | wall [min] | events | particles | steps held "
              "| steps moving | holds (capped) | holds on tolerance | atom-steps/s | outside LAMMPS "
              "| run folder [MB] |",
