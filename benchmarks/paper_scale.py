@@ -17,9 +17,9 @@ measurement of where the time goes that fits a working session; the table says h
 went; ``--minutes M`` stops a compression after M minutes of wall time and reports it to its
 last snapshot (marked "stopped": where a configuration cannot reach the strain in a session,
 the table still says how far it got and at what time step). ``--jobs 2`` runs two
-compressions at once; ``--set numerics.mass_scaling_fraction=1`` measures a speed knob
-(every run of the invocation gets it, the table header says so) (one per core, as a study with ``--jobs 2``
-does); the table says so, since two runs share the memory bus.
+compressions at once (one per core, as a study with ``--jobs 2`` does; the table says so,
+since two runs share the memory bus). ``--set numerics.mass_scaling_fraction=1`` measures a
+speed knob (every run of the invocation gets it; the table header says so).
 
 With --doc it writes docs/paper-scale-table.md (table, date, machine) and
 docs/paper-scale.png; docs/paper-scale.md explains them.
