@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1 2]
                                                [--strain 0.25] [--minutes M] [--jobs 1]
-                                               [--set SECTION.KEY=VALUE] [--out DIR] [--doc]
+                                               [--set SECTION.KEY=VALUE] [--out DIR] [--doc NAME]
 
 From one prepared specimen of ``inputs/self_organization.toml`` (845 grains, D 60 x H 15 mm,
 the paper's table), one compression per fragment configuration and rank count at the default
@@ -21,8 +21,9 @@ compressions at once (one per core, as a study with ``--jobs 2`` does; the table
 since two runs share the memory bus). ``--set numerics.mass_scaling_fraction=1`` measures a
 speed knob (every run of the invocation gets it; the table header says so).
 
-With --doc it writes docs/paper-scale-table.md (table, date, machine) and
-docs/paper-scale.png; docs/paper-scale.md explains them.
+With --doc NAME it writes docs/paper-scale-<NAME>.md (the table, date, machine) and
+docs/paper-scale-<NAME>.png; docs/paper-scale.md explains them. Finished runs are kept in --out
+(one JSON each), so the same invocation again only renders.
 """
 from __future__ import annotations
 
@@ -142,7 +143,7 @@ def main(argv=None) -> int:
                    help="change a key of every run (e.g. numerics.mass_scaling_fraction=1); "
                         "the runs and the table say so")
     p.add_argument("--out", default=None)
-    p.add_argument("--doc", action="store_true")
+    p.add_argument("--doc", metavar="NAME", help="write docs/paper-scale-<NAME>.md and .png")
     args = p.parse_args(argv)
     if args.strain is not None and not 0.0 < args.strain <= 0.5:
         p.error(f"--strain: {args.strain} is outside (0, 0.5]")
@@ -178,8 +179,8 @@ def main(argv=None) -> int:
     text = render(rows, args)
     print(text)
     if args.doc:
-        (HERE / "docs/paper-scale-table.md").write_text(text)
-        plot(rows, HERE / "docs/paper-scale.png")
+        (HERE / f"docs/paper-scale-{args.doc}.md").write_text(text)
+        plot(rows, HERE / f"docs/paper-scale-{args.doc}.png")
     return 0
 
 
