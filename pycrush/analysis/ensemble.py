@@ -60,6 +60,34 @@ def welch(a: tuple, b: tuple, confidence: float = CONFIDENCE) -> dict:
     return out
 
 
+def paired(a, b, confidence: float = CONFIDENCE) -> dict:
+    """Paired t-test of b - a for values matched run by run (a[i] and b[i] share their
+    specimen): d = mean(b_i - a_i), se = sd(b_i - a_i) / sqrt(n), t with n - 1 degrees of
+    freedom. What the pairs share cancels in b_i - a_i, so where the specimen scatters more
+    than the breakage seeds this resolves what the unpaired test cannot. Pairs with a
+    non-finite side are left out; fewer than two pairs give p = nan."""
+    from scipy import stats
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    keep = np.isfinite(a) & np.isfinite(b)
+    diff = b[keep] - a[keep]
+    n = len(diff)
+    out = dict(d=float(diff.mean()) if n else np.nan, se=np.nan, t=np.nan, df=float(n - 1),
+               p=np.nan, resolved=False, n=n)
+    if n < 2:
+        return out
+    scale = max(np.abs(a[keep]).max(), np.abs(b[keep]).max())
+    s = float(diff.std(ddof=1))
+    if s <= ROUND_OFF * scale:
+        d = 0.0 if abs(out["d"]) <= ROUND_OFF * scale else out["d"]
+        out.update(d=d, se=0.0, p=0.0 if d != 0 else 1.0, resolved=d != 0)
+        return out
+    se = s / np.sqrt(n)
+    t = out["d"] / se
+    p = float(2 * stats.t.sf(abs(t), n - 1))
+    out.update(se=float(se), t=float(t), p=p, resolved=bool(p < 1 - confidence))
+    return out
+
+
 def difference(a: tuple, b: tuple) -> tuple[float, float, bool]:
     """(b - a, its standard error, resolved by Welch's t at CONFIDENCE) for two
     (mean, se, n) tuples."""

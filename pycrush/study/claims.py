@@ -12,7 +12,11 @@ fragments, d = m(45) - m(4) with se_d = sqrt(se_4^2 + se_45^2), is
 - **not resolved** otherwise (the seeds scatter more than the configurations differ),
 
 and whether the means change monotonically through the four configurations is reported
-with it. With one seed per configuration no standard error exists: the verdict is then the
+with it. Where every seed prepared its own specimen (``[study].specimen = "per_seed"``), seed
+N of each configuration compresses the same specimen, so the change is taken seed by seed
+(a paired t-test, ``pycrush.analysis.ensemble.paired``): the specimen-to-specimen scatter,
+common to both ends, cancels (docs/paper-comparison.md measures it at 1.9x the seeds' in
+events). With one seed per configuration no standard error exists: the verdict is then the
 sign alone, marked "(one seed)". The generation claim ("no particle beyond generation 3") is
 checked on every run.
 """
@@ -20,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.ensemble import CONFIDENCE, mean_se, welch
+from ..analysis.ensemble import CONFIDENCE, mean_se, paired, welch
 
 # (headline key, claimed direction with more fragments, the claim in the paper's words)
 CLAIMS = (
@@ -58,10 +62,11 @@ def _verdict(direction: str, d: float, resolved: bool, one_seed: bool) -> str:
     return "held" if np.sign(d) == sign else "contradicted"
 
 
-def evaluate(runs: dict[int, list[dict]]) -> list[dict]:
-    """``runs``: {fragments per breakage: [headline dict of each seed]}. One row per claim:
-    claim, key, direction, per-configuration (mean, se, n), change (d, se), p (Welch's
-    two-sided p-value of the change), monotonic, verdict."""
+def evaluate(runs: dict[int, list[dict]], seeds: dict[int, list[int]] | None = None) -> list[dict]:
+    """``runs``: {fragments per breakage: [headline dict of each seed]}; ``seeds`` (the seed
+    of each of those runs, same order) when seed N's runs share a specimen: the change is then
+    tested seed by seed. One row per claim: claim, key, direction, per-configuration (mean,
+    se, n), change (d, se), p (two-sided), test ("Welch" or "paired"), monotonic, verdict."""
     order = sorted(runs)
     rows = []
     for key, direction, text in CLAIMS:
@@ -75,14 +80,20 @@ def evaluate(runs: dict[int, list[dict]]) -> list[dict]:
             rows.append(row)
             continue
         a, b = ens[order[0]], ens[order[-1]]
-        w = welch(a, b)
-        d, se = b[0] - a[0], w["se"]
+        w, test = welch(a, b), "Welch"
+        if seeds is not None:
+            lo, hi = order[0], order[-1]
+            va = {s: h.get(key, np.nan) for s, h in zip(seeds[lo], runs[lo])}
+            vb = {s: h.get(key, np.nan) for s, h in zip(seeds[hi], runs[hi])}
+            common = sorted(set(va) & set(vb))
+            w, test = paired([va[s] for s in common], [vb[s] for s in common]), "paired"
+        d, se = (b[0] - a[0] if test == "Welch" else w["d"]), w["se"]
         means = np.array([ens[n][0] for n in order])
         steps = np.sign(np.diff(means))
         monotonic = ("–" if len(order) < 3 or not np.all(np.isfinite(means)) else
                      "yes" if (np.all(steps > 0) or np.all(steps < 0)) else "no")
         one_seed = min(ens[n][2] for n in order) < 2
-        row.update(change=(float(d), se), p=w["p"], monotonic=monotonic,
+        row.update(change=(float(d), se), p=w["p"], test=test, monotonic=monotonic,
                    verdict=_verdict(direction, d, w["resolved"], one_seed))
         rows.append(row)
     return rows
@@ -96,7 +107,7 @@ def claims_table(rows: list[dict], fragments: list[int]) -> str:
             return "–"
         return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g}"
     head = (["claim (more fragments per breakage:)"] + [f"{n} fragments" for n in fragments] +
-            [f"change {fragments[0]} → {fragments[-1]}", "p (Welch)", "monotonic",
+            [f"change {fragments[0]} → {fragments[-1]}", "p", "test", "monotonic",
              f"verdict ({100 * CONFIDENCE:.0f} %)"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -105,5 +116,5 @@ def claims_table(rows: list[dict], fragments: list[int]) -> str:
         p = r.get("p", np.nan)
         lines.append("| " + " | ".join([r["claim"]] + [pm(r["values"][n]) for n in fragments] +
                                        [change, "–" if not np.isfinite(p) else f"{p:.2g}",
-                                        r["monotonic"], r["verdict"]]) + " |")
+                                        r.get("test", "–"), r["monotonic"], r["verdict"]]) + " |")
     return "\n".join(lines)

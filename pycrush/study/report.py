@@ -138,18 +138,24 @@ def generations_section(variants, ens, analyses) -> list[str]:
 def claims_section(plan: StudyPlan, heads: dict) -> list[str]:
     """The paper's claims on the fragment configurations, as a report section."""
     by_n: dict[int, list[dict]] = {}
+    seeds: dict[int, list[int]] = {}
     for run in plan.runs:
         if run.name in heads:
-            by_n.setdefault(int(run.values[claims.KEY]), []).append(heads[run.name])
+            n = int(run.values[claims.KEY])
+            by_n.setdefault(n, []).append(heads[run.name])
+            seeds.setdefault(n, []).append(run.seed)
     if len(by_n) < 2:
         return []
     order = sorted(by_n)
-    rows = claims.evaluate(by_n)
+    per_seed = plan.specimen_mode == "per_seed"
+    rows = claims.evaluate(by_n, seeds if per_seed else None)
     return ["## The paper's claims on the number of fragments", "",
             "Each claim checked on the ensemble means (± standard error) of the configurations; "
             "held / contradicted: the change from the fewest to the most fragments goes the "
             f"claimed / the other way and Welch's t-test resolves it at {100 * CONFIDENCE:.0f} % "
-            "confidence (p below; pycrush/study/claims.py).",
+            "confidence (p below; pycrush/study/claims.py)"
+            + ("; every seed has its own specimen, shared by the configurations, so the change "
+               "is tested seed by seed (paired t-test)." if per_seed else "."),
             "", claims.claims_table(rows, order), ""]
 
 

@@ -229,6 +229,27 @@ def test_welch_matches_scipy_and_knows_its_degrees_of_freedom():
     assert not welch((0.0, np.nan, 1), (5.0, 0.1, 3))["resolved"]   # one seed: no test
 
 
+def test_paired_test_matches_scipy_and_removes_what_the_pairs_share():
+    """paired = scipy.stats.ttest_rel; a specimen offset common to both runs of a pair
+    (here 10x the breakage noise) hides a change from Welch's test but not from the paired
+    one; non-finite pairs are left out, one pair gives no test."""
+    from scipy import stats
+    from pycrush.analysis.ensemble import mean_se, paired, welch
+    rng = np.random.default_rng(5)
+    specimen = rng.normal(0.0, 10.0, 8)                   # what seed N's specimen does
+    a = 100.0 + specimen + rng.normal(0.0, 1.0, 8)
+    b = 97.0 + specimen + rng.normal(0.0, 1.0, 8)         # 3 lower on every specimen
+    w = paired(a, b)
+    ref = stats.ttest_rel(b, a)
+    assert w["t"] == pytest.approx(ref.statistic, rel=1e-12)
+    assert w["p"] == pytest.approx(ref.pvalue, rel=1e-10)
+    assert w["df"] == 7 and w["n"] == 8 and w["resolved"] and w["d"] < 0
+    assert not welch(mean_se(a), mean_se(b))["resolved"]
+    a[2] = np.nan
+    assert paired(a, b)["n"] == 7
+    assert not paired([1.0], [2.0])["resolved"] and np.isnan(paired([1.0], [2.0])["p"])
+
+
 def test_ensemble_mean_and_se_match_the_textbook_and_round_off_is_no_difference():
     from pycrush.analysis.ensemble import difference, mean_se
     m, se, n = mean_se([1.0, 2.0, 4.0, None, float("nan")])

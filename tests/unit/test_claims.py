@@ -53,3 +53,34 @@ def test_the_table_has_one_line_per_claim_and_applies_only_to_configurations():
     assert "4 fragments" in table and "45 fragments" in table
     assert claims.applies(["breakage.configuration"])
     assert not claims.applies(["breakage.configuration", "breakage.strength_mpa"])
+
+
+def test_with_a_specimen_per_seed_the_change_is_tested_seed_by_seed():
+    # events claimed to decrease: seed N's specimen sets the level (300-700), every specimen
+    # crushes about 20 fewer with 45 fragments; unpaired the specimens hide it
+    runs = _runs({4: [301.0, 498.0, 702.0, 405.0], 45: [280.0, 479.0, 680.0, 386.0]}, "events")
+    assert _row(claims.evaluate(runs), "events")["verdict"] == "not resolved"
+    r = _row(claims.evaluate(runs, seeds={4: [1, 2, 3, 4], 45: [1, 2, 3, 4]}), "events")
+    assert r["test"] == "paired" and r["verdict"] == "held" and r["p"] < 0.01
+    assert r["change"][0] == pytest.approx(-20.25)
+    # seeds are matched by number, not by position
+    r = _row(claims.evaluate(runs, seeds={4: [1, 2, 3, 4], 45: [2, 1, 4, 3]}), "events")
+    assert r["verdict"] == "not resolved"
+
+
+def test_the_study_report_pairs_seeds_only_when_each_seed_has_its_own_specimen():
+    from types import SimpleNamespace
+    from pycrush.study.report import claims_section
+    events = {(4, 1): 301.0, (4, 2): 498.0, (4, 3): 702.0, (45, 1): 280.0, (45, 2): 479.0,
+              (45, 3): 680.0}
+    runs = [SimpleNamespace(name=f"c{n}/seed-{s}", values={claims.KEY: n}, seed=s)
+            for (n, s) in events]
+    heads = {f"c{n}/seed-{s}": {"events": v} for (n, s), v in events.items()}
+
+    def events_row(mode):
+        text = "\n".join(claims_section(SimpleNamespace(runs=runs, specimen_mode=mode), heads))
+        return text, next(l for l in text.splitlines() if "breakage events decreases" in l)
+    text, row = events_row("per_seed")
+    assert "| paired |" in row and "| held |" in row and "seed by seed" in text
+    text, row = events_row("shared")
+    assert "| Welch |" in row and "| not resolved |" in row and "seed by seed" not in text
