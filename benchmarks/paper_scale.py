@@ -55,7 +55,7 @@ def run(toml: Path, out: Path, specimen: Path, ranks: int, minutes: float | None
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks)] + cmd
     t0 = time.perf_counter()
-    with open(out.with_suffix(".log"), "w") as log:
+    with open(out.parent / f"{out.name}.log", "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         try:
             rc = proc.wait(timeout=None if minutes is None else 60.0 * minutes)
