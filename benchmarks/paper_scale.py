@@ -68,7 +68,7 @@ def run(toml: Path, out: Path, specimen: Path, ranks: int, minutes: float | None
                 proc.wait()
             return time.perf_counter() - t0, False
     if rc != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed (exit {rc}); see {out.with_suffix('.log')}")
+        raise RuntimeError(f"{' '.join(cmd)} failed (exit {rc}); see {out.parent / (out.name + '.log')}")
     return time.perf_counter() - t0, True
 
 
