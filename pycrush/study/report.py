@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..analysis.ensemble import CONFIDENCE, curve_mean_se, difference, mean_se
+from ..analysis.ensemble import CONFIDENCE, curve_mean_se, difference, mean_se, paired
 from ..analysis.report import HEADLINE_NAMES, _table, headline
 from ..analysis.run import analyze_run, load_analysis
 from ..io.atomic import atomic_path
@@ -76,19 +76,22 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
              _table(["variant", "n"] + [HEADLINE_NAMES.get(k, k) for k in keys],
                     [[v, len(ens[v]["names"])] + [_pm(ens[v][k]) for k in keys] for v in variants]), ""]
     if len(variants) > 1:
-        rows = []
-        for a, b in zip(variants[:-1], variants[1:]):
-            cells = []
-            for k in keys:
-                d, se, resolved = difference(ens[a][k], ens[b][k])
-                cells.append("–" if not np.isfinite(d) else
-                             f"{d:+.3g} ± {se:.2g}" + (" **resolved**" if resolved else ""))
-            rows.append([f"{b} − {a}"] + cells)
-        lines += ["## Differences between neighbouring variants", "",
-                  f"A difference (± sqrt(se_a² + se_b²)) is resolved when Welch's t-test, with "
-                  f"its degrees of freedom, gives a two-sided p below {1 - CONFIDENCE:.2g} "
-                  f"({100 * CONFIDENCE:.0f} % confidence; with 2 seeds a side the difference "
-                  f"must exceed 4-13 standard errors).", "",
+        per_seed = None
+        if plan.specimen_mode == "per_seed":
+            seed_of = {r.name: r.seed for r in plan.runs}
+            per_seed = {v: {k: {seed_of[n]: heads[n][k] for n in ens[v]["names"]} for k in keys}
+                        for v in variants}
+        rows = neighbour_differences(variants, ens, keys, per_seed)
+        how = (f"A difference (± sqrt(se_a² + se_b²)) is resolved when Welch's t-test, with "
+               f"its degrees of freedom, gives a two-sided p below {1 - CONFIDENCE:.2g} "
+               f"({100 * CONFIDENCE:.0f} % confidence; with 2 seeds a side the difference "
+               f"must exceed 4-13 standard errors).")
+        if per_seed is not None:
+            how = (f"Every seed has its own specimen, compressed by every variant: a difference is "
+                   f"the mean of the seed-by-seed differences (± their standard error), resolved "
+                   f"when the paired t-test gives a two-sided p below {1 - CONFIDENCE:.2g} "
+                   f"({100 * CONFIDENCE:.0f} % confidence).")
+        lines += ["## Differences between neighbouring variants", "", how, "",
                   _table(["difference"] + [HEADLINE_NAMES.get(k, k) for k in keys], rows), ""]
     lines += generations_section(variants, ens, analyses)
     if claims.applies(plan.keys):
@@ -133,6 +136,30 @@ def generations_section(variants, ens, analyses) -> list[str]:
             "Generation 0: never broken; 1: fragment of an original grain; and so on. Events: "
             "breakages of particles of that generation.", "",
             _table(["variant", "generation", "mass %", "particles", "events"], rows), ""]
+
+
+def neighbour_differences(variants: list[str], ens: dict, keys: list[str],
+                          per_seed: dict | None = None) -> list[list[str]]:
+    """One row per pair of neighbouring variants: b - a of every key, ± its standard error,
+    marked resolved at CONFIDENCE. ``ens``: {variant: {key: (mean, se, n)}}; ``per_seed``
+    ({variant: {key: {seed: value}}}, where seed N of every variant compresses the same
+    specimen): the difference is then taken seed by seed (paired t-test) over the seeds both
+    have, so what a specimen does to both cancels."""
+    rows = []
+    for a, b in zip(variants[:-1], variants[1:]):
+        cells = []
+        for k in keys:
+            if per_seed is None:
+                d, se, resolved = difference(ens[a][k], ens[b][k])
+            else:
+                va, vb = per_seed[a][k], per_seed[b][k]
+                common = sorted(set(va) & set(vb))
+                w = paired([va[s] for s in common], [vb[s] for s in common])
+                d, se, resolved = w["d"], w["se"], w["resolved"]
+            cells.append("–" if not np.isfinite(d) else
+                         f"{d:+.3g} ± {se:.2g}" + (" **resolved**" if resolved else ""))
+        rows.append([f"{b} − {a}"] + cells)
+    return rows
 
 
 def claims_section(plan: StudyPlan, heads: dict) -> list[str]:

@@ -84,3 +84,16 @@ def test_the_study_report_pairs_seeds_only_when_each_seed_has_its_own_specimen()
     assert "| paired |" in row and "| held |" in row and "seed by seed" in text
     text, row = events_row("shared")
     assert "| Welch |" in row and "| not resolved |" in row and "seed by seed" not in text
+
+
+def test_neighbouring_variant_differences_are_paired_with_a_specimen_per_seed():
+    from pycrush.analysis.ensemble import mean_se
+    from pycrush.study.report import neighbour_differences
+    a = {1: 301.0, 2: 498.0, 3: 702.0}
+    b = {1: 280.0, 2: 479.0, 3: 680.0}                  # ~20 fewer on every specimen
+    ens = {"A": {"events": mean_se(a.values())}, "B": {"events": mean_se(b.values())}}
+    welch_row = neighbour_differences(["A", "B"], ens, ["events"])[0]
+    assert welch_row[0] == "B − A" and "resolved" not in welch_row[1]
+    paired_row = neighbour_differences(["A", "B"], ens, ["events"],
+                                       {"A": {"events": a}, "B": {"events": b}})[0]
+    assert paired_row[1].startswith("-20.7 ± ") and "**resolved**" in paired_row[1]
