@@ -14,9 +14,28 @@ The caller passes the loading points only: pycrush.analysis.run drops the start 
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 METHODS = ("bilinear", "max_curvature")
+MAX_SPLINE_POINTS = 40   # the dense record is binned to this many points before the spline
+
+
+def _binned(x: np.ndarray, e: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (log10 sigma, e) in ``n`` equal bins of log10 sigma where there are more points.
+
+    The dense record has hundreds of points, and the plate stress falls after each burst of
+    breakage, so log10 sigma is not monotonic along the run: a smoothing spline through the
+    raw points hit FITPACK's iteration limit on paper-scale runs (a warning, and a p_y of a
+    poor fit). Binned means keep the curve's shape at the record's resolution."""
+    if len(x) <= n:
+        return x, e
+    edges = np.linspace(x[0], x[-1], n + 1)
+    k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, n - 1)
+    count = np.bincount(k, minlength=n)
+    full = count > 0
+    return (np.bincount(k, x, n)[full] / count[full], np.bincount(k, e, n)[full] / count[full])
 
 
 def yield_stress(stress, void_ratio, method: str = "bilinear", min_points: int = 3) -> float:
@@ -38,9 +57,17 @@ def yield_stress(stress, void_ratio, method: str = "bilinear", min_points: int =
         return float(10 ** best[1]) if np.isfinite(best[1]) else np.nan
     if method == "max_curvature":
         from scipy.interpolate import UnivariateSpline
+        x, e = _binned(x, e, MAX_SPLINE_POINTS)
         if len(x) < 5:
             return np.nan
-        spl = UnivariateSpline(x, e, k=4, s=len(x) * np.var(e) * 1e-4)
+        with warnings.catch_warnings():
+            # FITPACK warns (and returns a poor fit) when it cannot reach the smoothing
+            # condition; such a p_y is not reported
+            warnings.simplefilter("error", UserWarning)
+            try:
+                spl = UnivariateSpline(x, e, k=4, s=len(x) * np.var(e) * 1e-4)
+            except UserWarning:
+                return np.nan
         xs = np.linspace(x[0], x[-1], 500)
         d1, d2 = spl.derivative(1)(xs), spl.derivative(2)(xs)
         kappa = np.abs(d2) / (1 + d1 ** 2) ** 1.5

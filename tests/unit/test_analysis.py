@@ -1,4 +1,6 @@
 """Analysis functions on hand-built inputs with exact or statistical answers."""
+import warnings
+
 import numpy as np
 import pytest
 
@@ -75,6 +77,25 @@ def test_yield_stress_of_a_bilinear_curve():
     # the compression index is the slope of the line after yield, not the mean slope
     assert compression_index(s, e, py) == pytest.approx(0.3, rel=1e-6)
     assert np.isnan(compression_index(s, e, 2e8))       # no point above p_y
+
+
+def test_yield_stress_of_a_dense_record_with_stress_drops():
+    """The dense record: hundreds of points, and the stress falls back after each burst of
+    breakage, so log10 sigma is not monotonic. The spline of the raw points hit FITPACK's
+    iteration limit (a warning and a poor fit) on paper-scale runs; binned, it finds p_y."""
+    rng = np.random.default_rng(3)
+    x = np.linspace(5.0, 7.5, 400)
+    e = np.where(x < 6.5, 0.8 - 0.02 * (x - 5), 0.8 - 0.02 * 1.5 - 0.3 * (x - 6.5))
+    # bursts: the stress drops by up to 8 % at a quarter of the points, e goes on falling
+    drop = np.where(rng.random(len(x)) < 0.25, rng.uniform(0.0, 0.036, len(x)), 0.0)
+    s = 10 ** (x - drop)
+    e = e + rng.normal(0.0, 5e-4, len(x))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p_max = yield_stress(s, e, "max_curvature")
+        p_bi = yield_stress(s, e, "bilinear")
+    assert p_max == pytest.approx(10 ** 6.5, rel=0.15)
+    assert p_bi == pytest.approx(10 ** 6.5, rel=0.05)
 
 
 def test_claim_numbers_of_a_synthetic_run():
