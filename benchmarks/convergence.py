@@ -75,6 +75,8 @@ def variants_for(base: dict) -> dict:
         v[f"timestep_{tag}"] = {"numerics": {"timestep_safety": f"x{factor}"}}
     if expansion == "static_solve":
         v["ramp_quarter"] = {"breakage": {"hold_ramp_steps": "x0.25"}}
+        # the hold's masses of size alone, as before 2026-12-17 (no stiffness bound)
+        v["stability_off"] = {"breakage": {"hold_stable_omega_dt": 0.0}}
     # loading mass scaling at its largest allowed diameter (the smallest original grain: no
     # fragment then sets a smaller step than the specimen before breakage), alone and with
     # the quarter ramp (together the candidate faster default)

@@ -233,6 +233,13 @@ class BreakageSection:
     hold_mass_scaling: bool = _spec(True, doc="static_solve: during a hold, particles lighter than "
                                               "the lightest original grain get the mass that makes "
                                               "them stable at its step (true masses come back after)")
+    hold_stable_omega_dt: float = _spec(0.8, lo=0.0, hi=2.0,
+                                        doc="static_solve, with hold_mass_scaling: after every run of "
+                                            "a hold each particle's mass is raised where its contacts' "
+                                            "stiffness would give its stiffest mode a larger omega dt "
+                                            "(velocity Verlet is stable below 2); 0: masses of size "
+                                            "alone (the rule before 2026-12-17, which let overlapping "
+                                            "siblings hold in a limit cycle to the step cap)")
     strength_mpa: float = _spec(3000.0, lo=0.0, lo_open=True, doc="sigma_lim0: strength at d0")
     reference_diameter_mm: float = _spec(3.0, lo=0.0, lo_open=True, doc="d0")
     weibull_modulus: float = _spec(10.0, lo=0.0, lo_open=True, doc="m (size effect exponent -3/m)")

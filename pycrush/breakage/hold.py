@@ -9,6 +9,14 @@ inertia. So, as PFC's "local time steps" do (density scaling for static solution
 1. The walls stop and the time step becomes that of the original grains; every particle
    lighter than the lightest original grain gets the mass that makes it stable at that
    step (m x (r_ref / r_m)^2, r_m its mass radius; rotational inertia follows the mass).
+   That rule of size alone is not enough: a Hertz contact stiffens with its overlap, and the
+   fragments, grown back to their parent's mass, overlap their siblings by up to a fifth of
+   their radius. So after every run of the hold each particle's mass is also raised, where
+   needed, to the one that keeps its stiffest mode (from the normal forces of its contacts
+   now, :func:`contact_stiffness`) at omega dt <= ``hold_stable_omega_dt``
+   (:func:`stable_masses`).
+   Without it, 1 % of the holds ran to the step cap in a limit cycle at the integrator's
+   stability limit (docs/convergence-static_solve.md, "Holds that never ended").
 2. Every fragment of the batch grows continuously, every step, from its inscribed radius
    to its final one inside LAMMPS (``Engine.start_growth``), over ``hold_ramp_steps``
    steps: no increments, so no overlap jumps between tangent siblings.
@@ -32,6 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..mechanics import effective_modulus
 from ..run.hooks import StageContext
 from .replacement import ramp_radius
 
@@ -52,6 +61,51 @@ def hold_masses(mass: np.ndarray, density: float, r_ref: float) -> np.ndarray:
     return mass * np.maximum(1.0, (r_ref / r_m) ** 2)
 
 
+def contact_stiffness(ids: np.ndarray, radius: np.ndarray, contacts, youngs_star: float) -> np.ndarray:
+    """Sum of the Hertz normal stiffnesses of each particle's contacts [N/m], from their normal
+    forces: k_n = dF/d(overlap) = 2 E* a, with the contact radius a = (3 F R* / (4 E*))^(1/3)
+    of the same law (pair granular hertz/material; gran/hertz/history has the same stiffness).
+    ``ids`` sorted, ``radius`` theirs; walls count as flat (R* = R: for the side wall's concave
+    inside this underestimates a by (1 - R/Rc)^(1/3), a few %)."""
+    ids = np.asarray(ids, np.int64)
+    k = np.zeros(len(ids))
+    if not len(contacts) or not len(ids):
+        return k
+    pair = contacts.id2 > 0
+    i1, ok1 = _index(ids, contacts.id1)
+    i2, ok2 = _index(ids, np.where(pair, contacts.id2, contacts.id1))
+    keep = ok1 & ok2
+    i1, i2, pair, force = i1[keep], i2[keep], pair[keep], contacts.normal_force[keep]
+    r1 = radius[i1]
+    r_star = np.where(pair, r1 * radius[i2] / (r1 + radius[i2]), r1)
+    kn = 2.0 * youngs_star * np.cbrt(3.0 * np.maximum(force, 0.0) * r_star / (4.0 * youngs_star))
+    np.add.at(k, i1, kn)
+    np.add.at(k, i2[pair], kn[pair])
+    return k
+
+
+def _index(ids: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of ``values`` in the sorted ``ids``, and which of them are there."""
+    i = np.clip(np.searchsorted(ids, values), 0, len(ids) - 1)
+    return i, ids[i] == values
+
+
+def rotation_factor(poisson_ratio: float) -> float:
+    """How much stiffer than its translation a sphere's rotation is, per unit of normal
+    stiffness: omega_rot^2 = sum k_t r^2 / (0.4 m r^2) = 2.5 kappa sum k_n / m with Mindlin's
+    k_t / k_n = kappa = 2 (1 - nu) / (2 - nu) (0.82 at nu = 0.3); at least 1 (translation)."""
+    return max(1.0, 2.5 * 2.0 * (1.0 - poisson_ratio) / (2.0 - poisson_ratio))
+
+
+def stable_masses(mass: np.ndarray, stiffness: np.ndarray, dt: float, rot_factor: float,
+                  omega_dt: float) -> np.ndarray:
+    """The masses, raised where needed so that the bound omega^2 = 2 rot_factor sum k_n / m of
+    each particle's stiffest mode (the factor 2: its neighbours' coupling, Gershgorin's bound
+    for neighbours of like stiffness per mass) gives omega dt <= ``omega_dt``."""
+    need = 2.0 * rot_factor * np.asarray(stiffness, float) * dt * dt / (omega_dt * omega_dt)
+    return np.maximum(np.asarray(mass, float), need)
+
+
 class StaticHold:
     """One hold at a time, run by the breakage hook when a check breaks particles."""
 
@@ -60,6 +114,17 @@ class StaticHold:
         self.b = hook.b
         self.saved: dict[int, float] = {}       # inertial masses before the hold scaled them
         self.scaled_total = 0                   # particle-holds with a scaled mass (tests)
+        self.stiffened: set[int] = set()        # particles raised by stable_masses, this hold
+        m = hook.cfg.material
+        self.youngs_star = effective_modulus(m.youngs_modulus, m.poisson_ratio)
+        self.rot_factor = rotation_factor(m.poisson_ratio)
+        # [breakage].hold_stable_omega_dt, 0.8 by default: velocity Verlet is stable below
+        # omega dt = 2, and with the contact damping of restitution 0.5 (damping ratio 0.21)
+        # below 2 (sqrt(1 + 0.21^2) - 0.21) = 1.62; stable_masses' bound is an upper one (it
+        # adds the neighbours' coupling as if they were pinned against the particle), and
+        # the most loaded original grains reach about 0.7 at the hold's step. Fragments held
+        # in a limit cycle had 1.6.
+        self.omega_dt = self.b.hold_stable_omega_dt
 
     # ------------------------------------------------------------------ masses
     def _scale(self, ctx: StageContext, ids: np.ndarray | None = None) -> None:
@@ -80,6 +145,30 @@ class StaticHold:
             self.saved.setdefault(int(i), float(m))
         engine.set_per_atom(p.id[change], mass=scaled[change], true_mass=physical[change])
         self.scaled_total += int(change.sum())
+
+    def _stabilize(self, ctx: StageContext, dt: float) -> None:
+        """Raise the mass of every particle whose contacts, as they are now, make it unstable
+        at the hold's step (:func:`stable_masses`); momentum is kept (the velocity falls in
+        proportion), so no energy is added. Masses only rise within a hold."""
+        if not self.b.hold_mass_scaling or self.omega_dt <= 0.0:
+            return
+        engine = ctx.engine
+        c = engine.contacts()
+        if not len(c):
+            return
+        ids = np.unique(np.concatenate([c.id1, c.id2[c.id2 > 0]]))
+        p = engine.particles(ids)
+        k = contact_stiffness(p.id, p.radius, c, self.youngs_star)
+        m = stable_masses(p.mass, k, dt, self.rot_factor, self.omega_dt)
+        change = m > p.mass * (1.0 + 1e-12)
+        if not change.any():
+            return
+        for i, m0 in zip(p.id[change], p.mass[change]):
+            self.saved.setdefault(int(i), float(m0))
+        ratio = (p.mass[change] / m[change])[:, None]
+        engine.set_per_atom(p.id[change], mass=m[change], true_mass=p.physical_mass[change],
+                            velocity=p.velocity[change] * ratio)
+        self.stiffened.update(int(i) for i in p.id[change])
 
     def _restore(self, ctx: StageContext) -> None:
         """The inertial masses of before the hold, bit for bit."""
@@ -109,6 +198,7 @@ class StaticHold:
         dt = ctx.stable_timestep(hook.radius_min0)
         engine.set_timestep(dt)
         self._scale(ctx)
+        self.stiffened = set()
         ramp = b.hold_ramp_steps * dt
         check_steps = max(1, math.ceil(b.check_interval_s / dt - 1e-9))
         t0, steps, relax_steps, ended = ctx.time, 0, 0, 0
@@ -126,6 +216,7 @@ class StaticHold:
             steps += ran
             if halting:
                 relax_steps += ran
+            self._stabilize(ctx, dt)
             self._update_radii(ctx, in_hold)
             new = hook.check_in_hold(ctx)
             if new:
@@ -170,7 +261,8 @@ class StaticHold:
         # own rows, marked in_hold)
         batches[0]["check"].update(hold_time=ctx.time - t0, relax_time=relax_steps * dt,
                                    unbalanced_ratio=ratio, hold_steps=steps,
-                                   relax_steps=relax_steps, hold_end=ended)
+                                   relax_steps=relax_steps, hold_end=ended,
+                                   stiffened=len(self.stiffened))
         return in_hold
 
     def _start(self, ctx: StageContext, batch: dict, ramp: float) -> None:

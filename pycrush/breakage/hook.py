@@ -42,7 +42,9 @@ CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "
                "in_hold": "1: a check during a hold (static_solve)",
                "hold_steps": "static_solve: steps of the hold that began here (growth + relaxation)",
                "relax_steps": "static_solve: steps of that hold after the last ramp ended",
-               "hold_end": "static_solve: 1 static (halt rule met), 2 step cap reached"}
+               "hold_end": "static_solve: 1 static (halt rule met), 2 step cap reached",
+               "stiffened": "static_solve: particles of that hold whose mass was raised to keep "
+                            "them stable with their contacts' stiffness"}
 
 
 class DecisionMismatch(RuntimeError):
@@ -270,7 +272,7 @@ class BreakageHook(Hook):
         return dict(check_step=ctx.step, check_time=ctx.time, broken=0, ratio_max=0.0,
                     ke_before=np.nan, ke_after_ramp=np.nan, ke_bound=np.nan, hold_time=0.0,
                     relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0,
-                    in_hold=0, hold_steps=0, relax_steps=0, hold_end=0)
+                    in_hold=0, hold_steps=0, relax_steps=0, hold_end=0, stiffened=0)
 
     def _assess(self, ctx: StageContext):
         """One check: its row in the checks table and, if particles break, their

@@ -40,6 +40,9 @@ def test_every_hold_ends_static_on_the_halt_rule(solved):
     # the hold that began with the seven grains is booked on their check
     first = np.flatnonzero(holds)[0]
     assert ch["broken"][first] == 7
+    # its fragments, grown back to their parents' mass, overlap their siblings: the masses
+    # followed their contacts' stiffness (test_holds_stay_stable_at_more_than_twice_the_step)
+    assert ch["stiffened"][first] > 0
 
 
 def test_every_event_is_counted_those_found_during_holds_too(solved):
@@ -144,3 +147,25 @@ def test_a_grain_held_only_by_the_plates_ends_its_hold_on_the_rule(tmp_path):
     assert res is not None
     assert np.isfinite(res["ratio"]) and res["ratio"] < 0.01, res
     assert res["ran"] < 500, res
+
+
+def test_holds_stay_stable_at_more_than_twice_the_step(tmp_path):
+    """A hard case: the hexagonal-layer scene at timestep_safety 0.45 (2.25x the default).
+    The hold's masses of size alone (the Rayleigh rule) do not bound a fragment's stiffness,
+    which grows with its overlap with its siblings: at the default step such fragments
+    settled into a limit cycle at the integrator's stability limit (the net force flipping
+    sign every step, the velocity near zero: holds ran to the cap, 1 % of them on the small
+    study specimen, a quarter of all held steps), and at this step, with masses of size
+    alone, a fragment left the box at step 169,630 (2026-12-17). With the masses following
+    each contact's stiffness (StaticHold._stabilize) every hold ends on the halt rule."""
+    import dataclasses
+    cfg = hex_config(expansion="static_solve", hold_ramp_steps=RAMP, hold_max_steps=CAP)
+    cfg = dataclasses.replace(cfg, numerics=dataclasses.replace(cfg.numerics, timestep_safety=0.45))
+    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
+    driver.run()
+    ch = read_table(tmp_path / "results.h5", "checks")
+    holds = ch["hold_steps"] > 0
+    assert holds.sum() >= 2
+    assert np.all(ch["hold_end"][holds] == 1)
+    assert np.all(ch["stiffened"][holds] > 0)
+    assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)

@@ -187,3 +187,36 @@ def test_fragments_of_a_parent_in_a_wall_are_contracted_inside():
     assert np.array_equal(moved, plan.parent_of != 3)
     assert np.array_equal(x[plan.parent_of == 3], before[0][plan.parent_of == 3])
     assert np.allclose(plan.radius_final, before[1] * cfg.expansion_factor)   # masses unchanged
+
+
+def test_contact_stiffness_is_the_derivative_of_the_hertz_force():
+    """k_n = dF/d(overlap) of F = 4/3 E* sqrt(R*) overlap^1.5, summed over each particle's
+    contacts (a pair counts for both, a wall with R* = R); contacts of unknown ids are left out."""
+    from pycrush.breakage.hold import contact_stiffness
+    es, r1, r2 = 4.3e9, 1.0e-3, 0.5e-3
+
+    def hertz(r_star, overlap):
+        return 4.0 / 3.0 * es * np.sqrt(r_star) * overlap ** 1.5
+
+    rs12 = r1 * r2 / (r1 + r2)
+    f12, fw = hertz(rs12, 2e-5), hertz(r1, 3e-5)
+    h = 1e-10
+    k12 = (hertz(rs12, 2e-5 + h) - hertz(rs12, 2e-5 - h)) / (2 * h)
+    kw = (hertz(r1, 3e-5 + h) - hertz(r1, 3e-5 - h)) / (2 * h)
+    c = ContactTable(np.array([1, 1, 7]), np.array([2, WALL_BOTTOM, 2]), np.array([f12, fw, 50.0]),
+                     np.zeros((3, 3)), np.zeros((3, 3)))
+    k = contact_stiffness(np.array([1, 2]), np.array([r1, r2]), c, es)
+    assert k == pytest.approx([k12 + kw, k12], rel=1e-6)
+
+
+def test_stable_masses_bound_the_stiffest_mode():
+    """Masses rise exactly to 2 rot k dt^2 / (omega dt)^2 where that is larger, never fall;
+    the rotation of a Mindlin sphere is the stiffer mode (2.5 x 2 (1 - nu) / (2 - nu))."""
+    from pycrush.breakage.hold import rotation_factor, stable_masses
+    assert rotation_factor(0.3) == pytest.approx(2.5 * 1.4 / 1.7)
+    assert rotation_factor(0.9) == 1.0
+    m = stable_masses(np.array([1e-5, 1e-3]), np.array([1e7, 1e7]), 1e-6, 2.0, omega_dt=0.8)
+    assert m[0] == pytest.approx(2 * 2.0 * 1e7 * 1e-12 / 0.64)
+    assert m[1] == 1e-3
+    omega = np.sqrt(2 * 2.0 * 1e7 / m)
+    assert omega[0] * 1e-6 == pytest.approx(0.8) and omega[1] * 1e-6 < 0.8
