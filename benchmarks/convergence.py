@@ -7,7 +7,8 @@ duration (concurrent expansion), or the growth increments, relaxation tolerance 
 limit (quasi_static), or the hold's ramp steps, halt tolerance, speed guard and step cap
 (static_solve, the default); then the breakage check interval and the time-step safety
 factor, each x 0.5 and x 2; the static solve's ramp x 0.25; loading mass scaling
-(``[numerics].mass_scaling_fraction`` 1: up to the smallest grain's diameter), alone and with the
+(``[numerics].mass_scaling_fraction`` 1: up to the smallest grain's diameter; with the loading
+masses following the contacts' stiffness, the default, and of size alone), alone and with the
 quarter ramp (``--only`` runs some of them). Every variant is an
 ensemble over breakage seeds on the same prepared specimen. For B_r, alpha, the number of
 events, p_y and the e-log sigma curve (log10 sigma_v at the same void ratio, averaged over
@@ -81,6 +82,9 @@ def variants_for(base: dict) -> dict:
     # fragment then sets a smaller step than the specimen before breakage), alone and with
     # the quarter ramp (together the candidate faster default)
     v["mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0}}
+    # the same with the loading masses of size alone, as before 2026-12-17 (fifth session)
+    v["mass_scaling_plain"] = {"numerics": {"mass_scaling_fraction": 1.0,
+                                            "loading_stable_omega_dt": 0.0}}
     if expansion == "static_solve":
         v["ramp_quarter_mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0},
                                           "breakage": {"hold_ramp_steps": "x0.25"}}

@@ -106,6 +106,29 @@ def stable_masses(mass: np.ndarray, stiffness: np.ndarray, dt: float, rot_factor
     return np.maximum(np.asarray(mass, float), need)
 
 
+def stiffen(engine, youngs_star: float, rot_factor: float, dt: float,
+            omega_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Raise, inside LAMMPS, the inertial mass of every particle whose contacts as they are now
+    make it unstable at step ``dt`` (:func:`stable_masses`); momentum is kept (the velocity
+    falls in proportion), so no energy is added, and the physical mass goes to true_mass.
+    Returns the ids raised and their masses before."""
+    none = np.zeros(0, np.int64), np.zeros(0)
+    c = engine.contacts()
+    if not len(c):
+        return none
+    ids = np.unique(np.concatenate([c.id1, c.id2[c.id2 > 0]]))
+    p = engine.particles(ids)
+    k = contact_stiffness(p.id, p.radius, c, youngs_star)
+    m = stable_masses(p.mass, k, dt, rot_factor, omega_dt)
+    change = m > p.mass * (1.0 + 1e-12)
+    if not change.any():
+        return none
+    ratio = (p.mass[change] / m[change])[:, None]
+    engine.set_per_atom(p.id[change], mass=m[change], true_mass=p.physical_mass[change],
+                        velocity=p.velocity[change] * ratio)
+    return p.id[change], p.mass[change]
+
+
 class StaticHold:
     """One hold at a time, run by the breakage hook when a check breaks particles."""
 
@@ -152,23 +175,10 @@ class StaticHold:
         proportion), so no energy is added. Masses only rise within a hold."""
         if not self.b.hold_mass_scaling or self.omega_dt <= 0.0:
             return
-        engine = ctx.engine
-        c = engine.contacts()
-        if not len(c):
-            return
-        ids = np.unique(np.concatenate([c.id1, c.id2[c.id2 > 0]]))
-        p = engine.particles(ids)
-        k = contact_stiffness(p.id, p.radius, c, self.youngs_star)
-        m = stable_masses(p.mass, k, dt, self.rot_factor, self.omega_dt)
-        change = m > p.mass * (1.0 + 1e-12)
-        if not change.any():
-            return
-        for i, m0 in zip(p.id[change], p.mass[change]):
+        ids, before = stiffen(ctx.engine, self.youngs_star, self.rot_factor, dt, self.omega_dt)
+        for i, m0 in zip(ids, before):
             self.saved.setdefault(int(i), float(m0))
-        ratio = (p.mass[change] / m[change])[:, None]
-        engine.set_per_atom(p.id[change], mass=m[change], true_mass=p.physical_mass[change],
-                            velocity=p.velocity[change] * ratio)
-        self.stiffened.update(int(i) for i in p.id[change])
+        self.stiffened.update(int(i) for i in ids)
 
     def _restore(self, ctx: StageContext) -> None:
         """The inertial masses of before the hold, bit for bit."""

@@ -23,7 +23,7 @@ from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
-from .hold import IncrementalHold, StaticHold, hold_masses
+from .hold import IncrementalHold, StaticHold, hold_masses, stiffen
 from .replacement import contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
@@ -44,7 +44,9 @@ CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "
                "relax_steps": "static_solve: steps of that hold after the last ramp ended",
                "hold_end": "static_solve: 1 static (halt rule met), 2 step cap reached",
                "stiffened": "static_solve: particles of that hold whose mass was raised to keep "
-                            "them stable with their contacts' stiffness"}
+                            "them stable with their contacts' stiffness",
+               "loading_stiffened": "with loading mass scaling: particles whose inertial mass this "
+                                    "check raised to keep them stable at the loading step"}
 
 
 class DecisionMismatch(RuntimeError):
@@ -81,6 +83,9 @@ class BreakageHook(Hook):
         self.neighbor_skin = cfg.numerics.neighbor_skin_fraction * cfg.specimen.d_min
         # mass scaling diameter while loading [m]; 0: none
         self.d_scale = cfg.numerics.mass_scaling_fraction * cfg.specimen.d_min
+        # with mass scaling the loading masses are the solver's too: they follow the contacts'
+        # stiffness as the hold's do ([numerics].loading_stable_omega_dt; 0: size alone)
+        self.loading_omega_dt = cfg.numerics.loading_stable_omega_dt if self.d_scale > 0 else 0.0
 
     # ------------------------------------------------------------- strength
     def strengths(self, diameter: np.ndarray) -> np.ndarray:
@@ -117,6 +122,15 @@ class BreakageHook(Hook):
             return mass
         return hold_masses(mass, self.density, 0.5 * self.d_scale)
 
+    def _stabilize_loading(self, ctx: StageContext) -> int:
+        """With loading mass scaling: raise the inertial masses that the contacts' stiffness
+        makes unstable at the loading step (after this check's breakage and hold, if any), as
+        the hold does for its own step; returns how many. Masses only rise while loading, and
+        a fragment of a particle that breaks starts again from its size (loading_mass)."""
+        ids, _ = stiffen(ctx.engine, self.hold.youngs_star, self.hold.rot_factor, ctx.dt,
+                         self.loading_omega_dt)
+        return len(ids)
+
     def _mass_radius(self, mass: float) -> float:
         return float((3 * mass / (4 * np.pi * self.density)) ** (1 / 3))
 
@@ -141,8 +155,11 @@ class BreakageHook(Hook):
             self.next_check = ctx.time + self.b.check_interval_s
             # (not "+= self._check(ctx)": a hold inside the check adds its own events to the
             # counter, which that statement would overwrite with the value read before)
+            row = len(self.checks)
             found = self._check(ctx)
             ctx.counters["events"] += found
+            if self.loading_omega_dt > 0 and row < len(self.checks):
+                self.checks[row]["loading_stiffened"] = self._stabilize_loading(ctx)
 
     # ------------------------------------------------------------- ramps
     def _update_ramps(self, ctx: StageContext) -> None:
@@ -272,7 +289,8 @@ class BreakageHook(Hook):
         return dict(check_step=ctx.step, check_time=ctx.time, broken=0, ratio_max=0.0,
                     ke_before=np.nan, ke_after_ramp=np.nan, ke_bound=np.nan, hold_time=0.0,
                     relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0,
-                    in_hold=0, hold_steps=0, relax_steps=0, hold_end=0, stiffened=0)
+                    in_hold=0, hold_steps=0, relax_steps=0, hold_end=0, stiffened=0,
+                    loading_stiffened=0)
 
     def _assess(self, ctx: StageContext):
         """One check: its row in the checks table and, if particles break, their
@@ -404,6 +422,11 @@ class BreakageHook(Hook):
         self.mass_total0, self.radius_min0 = st["mass_total0"], st["radius_min0"]
         self.next_check, self.next_update = st["next_check"], st["next_update"]
         self.events, self.checks = _rows(st["events"]), _rows(st["checks"])
+        for row in self.checks:
+            # counters a checkpoint of an older pycrush has not got: nothing of the kind
+            # happened in that run, so 0 is their value
+            for key in ("stiffened", "loading_stiffened"):
+                row.setdefault(key, 0)
         self.growing = [self._batch_from_state(b) for b in st["growing"]]
         self.ended = [self._batch_from_state(b) for b in st["ended"]]
         self._floor = None

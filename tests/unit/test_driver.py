@@ -352,7 +352,7 @@ def test_loading_mass_scaling_keeps_physical_masses_and_the_step(tmp_path):
     falls below the scaling diameter's; physical mass is conserved; the dumps carry it."""
     from pycrush.io.dumps import read_atom_dump
     d_s = 1.0                                              # [mm]: d_min of this scene
-    cfg = config(numerics={"mass_scaling_fraction": 1.0},
+    cfg = config(numerics={"mass_scaling_fraction": 1.0, "loading_stable_omega_dt": 0.0},
                  compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
                               "snapshot_interval_mm": 0.2},
                  breakage={"enabled": True, "configuration": 9, "check_interval_s": 3.2e-6,
@@ -377,6 +377,64 @@ def test_loading_mass_scaling_keeps_physical_masses_and_the_step(tmp_path):
     assert d.hook("breakage").radius_min(None) == 0.5e-3 * d_s
     last = read_atom_dump(sorted((tmp_path / "snapshots").glob("atoms.*"))[-1])
     assert np.allclose(last.physical_mass.sum(), m0, rtol=1e-9)
+
+
+class StabilityProbe(Hook):
+    """After every breakage check of the loading: omega dt of every particle's stiffest mode,
+    bounded from its contacts now (hold.stable_masses' bound), at the loading step."""
+    name = "stability_probe"
+
+    def __init__(self):
+        self.seen, self.worst = 0, []
+
+    def after_chunk(self, ctx, steps):
+        from pycrush.breakage.hold import contact_stiffness, rotation_factor
+        from pycrush.mechanics import effective_modulus
+        hook = self.hook                   # the run's breakage hook (set by the test)
+        if len(hook.checks) == self.seen:
+            return
+        self.seen = len(hook.checks)
+        c = ctx.engine.contacts()
+        if not len(c):
+            return
+        m = hook.cfg.material
+        p = ctx.engine.particles()
+        k = contact_stiffness(p.id, p.radius, c, effective_modulus(m.youngs_modulus, m.poisson_ratio))
+        omega_dt = np.sqrt(2 * rotation_factor(m.poisson_ratio) * k / p.mass) * ctx.dt
+        self.worst.append(float(omega_dt.max()))
+
+
+def test_loading_masses_follow_the_contacts_stiffness_with_mass_scaling(tmp_path):
+    """With mass scaling the loading masses are the solver's: after every check each
+    particle's stiffest mode is at omega dt <= [numerics].loading_stable_omega_dt at the
+    loading step (masses raised where the size rule left it above); never below the size
+    rule; the physical mass conserved. Without the bound (0) the same scene runs above it,
+    so the bound is what decides."""
+    worst = {}
+    for limit in (0.0, 0.5):
+        cfg = config(numerics={"mass_scaling_fraction": 1.0, "loading_stable_omega_dt": limit},
+                     compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.5,
+                                  "snapshot_interval_mm": 0.25},
+                     breakage={"enabled": True, "configuration": 9, "check_interval_s": 3.2e-6,
+                               "ramp_duration_s": 1.28e-4, "ramp_update_interval_s": 6.4e-6,
+                               "comminution_limit": 0.1, "expansion": "concurrent"})
+        probe = StabilityProbe()
+        d = placed_driver(cfg, tmp_path / f"limit_{limit}", [[0, 0, R]], [R], stiffness=K,
+                          hooks=[probe])
+        probe.hook = d.hook("breakage")
+        d.run()
+        worst[limit] = np.array(probe.worst)
+        ch = read_table(tmp_path / f"limit_{limit}" / "results.h5", "checks")
+        comp = read_table(tmp_path / f"limit_{limit}" / "results.h5", "compression")
+        m0 = comp["mass_total"][0]
+        assert np.all(np.abs(comp["mass_total"] - m0) <= 1e-12 * m0)
+        if limit > 0:
+            assert ch["loading_stiffened"].sum() > 0
+        else:
+            assert np.all(ch["loading_stiffened"] == 0)
+    assert len(worst[0.5]) > 10
+    assert np.all(worst[0.5] <= 0.5 * (1 + 1e-9))
+    assert worst[0.0].max() > 0.5 * 1.2      # without it: 0.95 here (2026-12-17), the bound decides
 
 
 def test_mass_scaling_beyond_the_smallest_grain_is_refused_and_the_old_key_named():
