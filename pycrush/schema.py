@@ -165,7 +165,7 @@ class NumericsSection:
                                              "min_mm integrate with m (d_s/d)^2, the time step of "
                                              "d_s (physical mass kept per atom); 0: off; 1: no "
                                              "fragment sets a smaller step than the smallest grain")
-    loading_stable_omega_dt: float = _spec(1.2, lo=0.0, hi=2.0,
+    loading_stable_omega_dt: float = _spec(0.8, lo=0.0, hi=2.0,
                                            doc="with mass_scaling_fraction > 0: at every breakage "
                                                "check of the loading each particle's inertial mass "
                                                "is raised where its contacts' stiffness would give "
