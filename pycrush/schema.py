@@ -165,14 +165,15 @@ class NumericsSection:
                                              "min_mm integrate with m (d_s/d)^2, the time step of "
                                              "d_s (physical mass kept per atom); 0: off; 1: no "
                                              "fragment sets a smaller step than the smallest grain")
-    loading_stable_omega_dt: float = _spec(0.8, lo=0.0, hi=2.0,
+    loading_stable_omega_dt: float = _spec(1.4, lo=0.0, hi=2.0,
                                            doc="with mass_scaling_fraction > 0: at every breakage "
                                                "check of the loading each particle's inertial mass "
-                                               "is raised where its contacts' stiffness would give "
-                                               "its stiffest mode a larger omega dt at the loading "
-                                               "step (velocity Verlet is stable below 2; mass "
-                                               "scaling sets masses from size, blind to a Hertz "
-                                               "contact stiffening with stress); 0: size alone")
+                                               "is the larger of its size rule and the mass that "
+                                               "keeps its stiffest mode, with its contacts now, at "
+                                               "this omega dt at the loading step (velocity Verlet "
+                                               "with this damping is stable below 1.62; the size "
+                                               "rule is blind to a Hertz contact stiffening with "
+                                               "stress); 0: size alone")
     omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
                                                   "package; only hertz/history has /omp pair code)")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,

@@ -23,7 +23,7 @@ from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
-from .hold import IncrementalHold, StaticHold, hold_masses, stiffen
+from .hold import IncrementalHold, StaticHold, contact_stiffness, hold_masses, stable_masses
 from .replacement import contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
@@ -45,8 +45,9 @@ CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "
                "hold_end": "static_solve: 1 static (halt rule met), 2 step cap reached",
                "stiffened": "static_solve: particles of that hold whose mass was raised to keep "
                             "them stable with their contacts' stiffness",
-               "loading_stiffened": "with loading mass scaling: particles whose inertial mass this "
-                                    "check raised to keep them stable at the loading step"}
+               "loading_stiffened": "with loading mass scaling: particles whose inertial mass is "
+                                    "above their size rule after this check, to keep them "
+                                    "stable with their contacts' stiffness at the loading step"}
 
 
 class DecisionMismatch(RuntimeError):
@@ -123,13 +124,26 @@ class BreakageHook(Hook):
         return hold_masses(mass, self.density, 0.5 * self.d_scale)
 
     def _stabilize_loading(self, ctx: StageContext) -> int:
-        """With loading mass scaling: raise the inertial masses that the contacts' stiffness
-        makes unstable at the loading step (after this check's breakage and hold, if any), as
-        the hold does for its own step; returns how many. Masses only rise while loading, and
-        a fragment of a particle that breaks starts again from its size (loading_mass)."""
-        ids, _ = stiffen(ctx.engine, self.hold.youngs_star, self.hold.rot_factor, ctx.dt,
-                         self.loading_omega_dt)
-        return len(ids)
+        """With loading mass scaling: every particle's inertial mass is set to the larger of
+        its size rule (loading_mass) and the mass that keeps its stiffest mode, with its
+        contacts as they are now, at omega dt <= [numerics].loading_stable_omega_dt at the
+        loading step (:func:`stable_masses`); momentum kept. The masses follow the contacts
+        both ways: a bound that only raised them ratcheted them up to 14x the physical mass
+        (median) by the end of a small-study run and moved its breakage (2026-12-17).
+        Returns how many particles are above their size rule now."""
+        engine = ctx.engine
+        p = engine.particles()
+        order = np.argsort(p.id)
+        ids, radius, mass = p.id[order], p.radius[order], p.mass[order]
+        physical, velocity = p.physical_mass[order], p.velocity[order]
+        size = self.loading_mass(physical)
+        k = contact_stiffness(ids, radius, engine.contacts(), self.hold.youngs_star)
+        target = stable_masses(size, k, ctx.dt, self.hold.rot_factor, self.loading_omega_dt)
+        change = np.abs(target - mass) > 1e-12 * mass
+        if change.any():
+            engine.set_per_atom(ids[change], mass=target[change], true_mass=physical[change],
+                                velocity=velocity[change] * (mass[change] / target[change])[:, None])
+        return int(np.count_nonzero(target > size * (1.0 + 1e-12)))
 
     def _mass_radius(self, mass: float) -> float:
         return float((3 * mass / (4 * np.pi * self.density)) ** (1 / 3))

@@ -6,7 +6,8 @@ Mass scaling sets a fragment's inertia from its size; its Hertz contacts stiffen
 load, so at this step the scaled fragments were driven past velocity Verlet's stability limit:
 the contact forces oscillated and the scene broke 147 times (2026-12-17), against 42 at the
 default step without mass scaling. With the loading masses following the contacts'
-stiffness ([numerics].loading_stable_omega_dt, as the holds' masses do) it broke 44 times.
+stiffness ([numerics].loading_stable_omega_dt = 1.4, as the holds' masses do) it broke 42
+times.
 The margin asserted (within 30 % of the default-step run) is far from both."""
 import dataclasses
 

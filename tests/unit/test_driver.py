@@ -402,6 +402,8 @@ class StabilityProbe(Hook):
         k = contact_stiffness(p.id, p.radius, c, effective_modulus(m.youngs_modulus, m.poisson_ratio))
         omega_dt = np.sqrt(2 * rotation_factor(m.poisson_ratio) * k / p.mass) * ctx.dt
         self.worst.append(float(omega_dt.max()))
+        # never below the size rule (mass_scaling_fraction's)
+        assert np.all(p.mass >= hook.loading_mass(p.physical_mass) * (1 - 1e-12))
 
 
 def test_loading_masses_follow_the_contacts_stiffness_with_mass_scaling(tmp_path):
