@@ -82,6 +82,8 @@ def variants_for(base: dict) -> dict:
     # fragment then sets a smaller step than the specimen before breakage), alone and with
     # the quarter ramp (together the candidate faster default)
     v["mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0}}
+    # half the diameter: pieces less heavy (a quarter of the mass factor), a smaller step
+    v["mass_scaling_half"] = {"numerics": {"mass_scaling_fraction": 0.5}}
     # the same with the loading masses of size alone, as before 2026-12-17 (fifth session)
     v["mass_scaling_plain"] = {"numerics": {"mass_scaling_fraction": 1.0,
                                             "loading_stable_omega_dt": 0.0}}
