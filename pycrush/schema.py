@@ -174,6 +174,12 @@ class NumericsSection:
                                                "with this damping is stable below 1.62; the size "
                                                "rule is blind to a Hertz contact stiffening with "
                                                "stress); 0: size alone")
+    mpi_balance_threshold: float = _spec(1.05, lo=0.0, hi=10.0,
+                                         doc="on more than one MPI rank: when particles were "
+                                             "created or deleted and the largest rank holds more "
+                                             "than this x the mean number of particles, LAMMPS' "
+                                             "balance command moves the sub-domain cuts (broken "
+                                             "grains cluster, so one rank fills up); 0: never")
     omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
                                                   "package; only hertz/history has /omp pair code)")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,

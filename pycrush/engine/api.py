@@ -45,6 +45,7 @@ class Engine(Protocol):
     run_seconds: float        # wall time spent advancing the mechanics (benchmarks)
     run_calls: int
     atom_steps: int           # sum of particles x steps over every run (throughput)
+    rebalances: int           # MPI sub-domain rebalances (0 on one rank)
 
     # ---- lifecycle and input
     def close(self) -> None: ...

@@ -75,6 +75,7 @@ class FakeEngine:
         self._codes: dict[str, int] = {}
         self.inputs: list[str] = []
         self.run_seconds, self.run_calls, self.atom_steps = 0.0, 0, 0
+        self.rebalances = 0
         self._step, self._time, self._dt = 0, 0.0, 1e-7
         self._step_offset = 0
         self.a = self._empty()

@@ -107,10 +107,14 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
     properties : per-atom values the engine reads and writes (default: pycrush's).
     threads : OpenMP threads per rank (> 1: LAMMPS' OPENMP package and its /omp styles, where
               they exist: gran/hertz/history and nve/sphere have them, pair granular not).
+    balance : on more than one rank, the imbalance (largest rank's particles / the mean)
+              above which the first run after particles were created or deleted begins with
+              LAMMPS' ``balance`` (sub-domain cuts shifted to equal counts); 0: never.
     """
 
     def __init__(self, run_dir: str | Path | None = None, comm=None, append_log: bool = False,
-                 properties: Mapping[str, tuple[str, type]] = PARTICLE_PROPERTIES, threads: int = 1):
+                 properties: Mapping[str, tuple[str, type]] = PARTICLE_PROPERTIES, threads: int = 1,
+                 balance: float = 0.0):
         lm = _import_lammps()
         self._lm = lm
         self.comm = comm
@@ -140,6 +144,9 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         self.run_calls = 0
         self.atom_steps = 0
         self.threads = threads
+        self.balance = balance
+        self._rebalance_due = False   # particles created or deleted since the last balance check
+        self.rebalances = 0           # balance commands issued (benchmarks, tests)
         self.ramp = GrowthRamp(self)   # radii grown inside LAMMPS (a held expansion)
         self.halt = Halt(self)         # runs ended inside LAMMPS when a group is static
         self._accelerate()
@@ -259,6 +266,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         sphere's new contacts produced no force) and while a growth ramp is defined."""
         if steps <= 0:
             return 0
+        self._rebalance()
         steps = self.halt.align(steps)     # while a halt rule is set: end on one of its steps
         self.ramp.before_run(steps)
         self.halt.before_run()
@@ -276,6 +284,24 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         self.atom_steps += self.natoms * ran
         self._dirty = self._topology_changed = self._needs_setup = False
         return ran
+
+    def _rebalance(self) -> None:
+        """Fragments replace grains where the specimen crushes, so the rank that holds that
+        region fills up (at 29,000 particles on 2 ranks one held 16,087, 1.10 x the mean, and
+        the other waited for it every step). After particles were created or deleted, the
+        counts are compared here (one small allgather) and LAMMPS' own ``balance`` shifts the
+        cuts only where the imbalance exceeds the threshold (so the log gets its lines only
+        then); the run that follows sets up again, as after any change of atoms."""
+        if not self._rebalance_due or self.nprocs == 1 or self.balance <= 0.0:
+            return
+        self._rebalance_due = False
+        counts = self.allgather(self._nlocal())
+        if max(counts) <= self.balance * sum(counts) / len(counts):
+            return
+        stop = max(1.0, 1.0 + 0.5 * (self.balance - 1.0))
+        self.command(f"balance {self.balance:g} shift xyz 10 {stop:g}")
+        self.rebalances += 1
+        self._dirty = True
 
     def mark_dirty(self) -> None:
         """The next run must set up again ('pre yes')."""
@@ -321,6 +347,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         """
         self.command(f"reset_timestep 0 time {time!r}")
         self.step_offset = int(step)
+        self._rebalance_due = True    # a restart is read into even cuts, whatever it holds
 
     @property
     def time(self) -> float:

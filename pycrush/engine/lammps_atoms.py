@@ -33,7 +33,7 @@ class LammpsAtoms:
             raise EngineError(f"create_particles: asked for {n} particles, LAMMPS created "
                               f"{self.natoms - before} (positions outside the box?)")
         self.set_per_atom(ids, radius=radius, mass=mass, **values)
-        self._topology_changed = True
+        self._topology_changed = self._rebalance_due = True
 
     def set_per_atom(self, ids: np.ndarray, **values) -> None:
         """Set per-atom values of the particles ``ids`` (those owned by this rank): radius,
@@ -73,5 +73,5 @@ class LammpsAtoms:
             self.command(f"group pc_delete id {' '.join(map(str, ids[k:k + 500]))}")
         self.command("delete_atoms group pc_delete compress no")
         self.command("group pc_delete delete")
-        self._dirty = self._topology_changed = True
+        self._dirty = self._topology_changed = self._rebalance_due = True
 

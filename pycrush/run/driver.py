@@ -78,7 +78,8 @@ class Driver:
         self.progress_enabled = progress and self.rank == 0
         if engine_factory is None:
             from ..engine.lammps import LammpsEngine
-            engine_factory = partial(LammpsEngine, threads=cfg.numerics.omp_threads)
+            engine_factory = partial(LammpsEngine, threads=cfg.numerics.omp_threads,
+                                     balance=cfg.numerics.mpi_balance_threshold)
         self._factory = engine_factory
         self.engine = None
         self.container = None

@@ -153,7 +153,10 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion):
         f"cfg = hex_config(verify_decisions=True, expansion={expansion!r})\n"
         "d = placed_driver(cfg, sys.argv[1], *hex_layer(R), engine='lammps')\n"
         "d.comm = mpi_world(); d.rank = d.comm.Get_rank()\n"
-        "from pycrush.engine.lammps import LammpsEngine\nd._factory = LammpsEngine\n"
+        # threshold 1: the sub-domains are re-cut after every change of atoms that leaves
+        # the ranks unequal, so the decisions and the mass are checked across rebalances
+        "from functools import partial\nfrom pycrush.engine.lammps import LammpsEngine\n"
+        "d._factory = partial(LammpsEngine, balance=1.0)\n"
         "d.run()\n")
     out = tmp_path / "run"
     out.mkdir()
@@ -165,6 +168,7 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion):
     h5 = out / "results.h5"
     comp, ev = read_table(h5, "compression"), read_table(h5, "events")
     assert read_attrs(h5, "run")["mpi_ranks"] == 2
+    assert read_attrs(h5, "stages/compress")["rebalances"] >= 1
     ev_first = ev["step"] == ev["step"].min()
     assert sorted(ev["parent_id"][ev_first].tolist()) == list(range(1, 8))
     m0 = read_attrs(h5, "run")["mass_initial"]

@@ -131,3 +131,56 @@ def test_dumps_carry_the_global_step_and_plain_column_names(tmp_path):
         header = next(l for l in lines if l.startswith("ITEM: ATOMS")).split()[2:]
         assert header[-5:] == ["generation", "parent", "strength", "growing", "true_mass"]
     assert steps[-1] > steps[1] > 0 and len(set(steps)) == len(steps)
+
+
+BALANCE_SCRIPT = """
+import sys
+import numpy as np
+SETUP = {setup!r}
+from pycrush.engine.lammps import LammpsEngine, mpi_world
+comm = mpi_world()
+with LammpsEngine(None, comm, balance=float(sys.argv[1])) as s:
+    s.commands(SETUP)
+    # 40 separated spheres in one octant of the box: whichever way LAMMPS cuts the box for
+    # 2 ranks, one rank owns all of them
+    g = np.stack(np.meshgrid(np.arange(4), np.arange(5), np.arange(2), indexing="ij"), -1)
+    pos = -0.009 + 0.0012 * g.reshape(-1, 3)
+    n = len(pos)
+    s.create_particles(np.arange(1, n + 1), pos, radius=np.full(n, 4e-4), mass=np.full(n, 1e-6))
+    s.run(1)
+    counts = s.allgather(s._nlocal())
+    ids = np.sort(s.particles().id)
+    # deleting a few is a change of atoms too; a balanced layout stays as it is
+    s.delete_particles([1, 2])
+    s.run(1)
+    if s.rank == 0:
+        print("COUNTS", counts[0], counts[1], s.rebalances, len(ids), s.natoms)
+"""
+
+
+@pytest.mark.mpi
+def test_two_ranks_rebalance_after_particles_are_created(tmp_path):
+    """All particles created in one corner sit on one of 2 ranks; with a balance threshold
+    the first run moves the cut so that each rank owns half (LAMMPS' balance on counts),
+    particles are neither lost nor duplicated, and a small deletion that leaves the counts
+    within the threshold issues no second balance. Threshold 0: everything stays on one."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = tmp_path / "balance.py"
+    script.write_text(BALANCE_SCRIPT.format(setup=SETUP))
+    bin_ = Path(sys.executable).parent
+    out = {}
+    for threshold in (1.05, 0.0):
+        res = subprocess.run([str(bin_ / "mpiexec"), "-n", "2", sys.executable, str(script),
+                              str(threshold)], capture_output=True, text=True, timeout=300,
+                             env=dict(os.environ, OMP_NUM_THREADS="1"))
+        assert res.returncode == 0, res.stderr[-2000:]
+        line = [ln for ln in res.stdout.splitlines() if ln.startswith("COUNTS")][0]
+        out[threshold] = [int(v) for v in line.split()[1:]]
+    a, b, rebalances, seen, left = out[1.05]
+    assert a + b == 40 and seen == 40 and left == 38
+    assert max(a, b) <= 21 and rebalances == 1
+    a, b, rebalances, seen, left = out[0.0]
+    assert sorted((a, b)) == [0, 40] and rebalances == 0 and seen == 40
