@@ -261,8 +261,11 @@ class BreakageSection:
     strength_distribution: str = _spec("size_mean", choices=("size_mean", "weibull"),
                                        doc="size_mean: every particle the mean of its size (paper); "
                                            "weibull: own draw whose mean follows the size law")
-    grain_youngs_modulus_gpa: float = _spec(94.5, lo=0.0, lo_open=True,
-                                            doc="modulus of the grain mineral in A_F (quartz 94.5)")
+    grain_youngs_modulus_gpa: float = _spec(72.0, lo=0.0, lo_open=True,
+                                            doc="grain modulus in the contact area A_F, calibrated "
+                                                "so that the paper's specimen yields at about the "
+                                                "paper's 24 MPa (docs/breakage.md; quartz's 94.5 "
+                                                "before 2026-12-18)")
     grain_poisson_ratio: float = _spec(0.08, lo=0.0, hi=0.5, hi_open=True, doc="quartz 0.08")
     area_radius: str = _spec("particle", choices=("contact", "particle"),
                              doc="R in the Hertz area: the particle's own R (its platen crushing "

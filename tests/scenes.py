@@ -70,6 +70,9 @@ class PlacedOedometer(Oedometer):
         self.z_bottom0, self.z_top0 = self.container.z_bottom, self.container.z_top
 
 
+QUARTZ_GPA = 94.5
+
+
 def config(**sections):
     """A configuration for placed scenes: 20 mm cylinder, 8 mm high (only its radius and the
     plates matter), breakage settings given by the test."""
@@ -78,6 +81,11 @@ def config(**sections):
                          "particle_diameter_min_mm": 1.0, "particle_diameter_max_mm": 4.0},
             "compression": {"plate_speed_m_s": 0.01, "displacement_mm": 0.5,
                             "snapshot_interval_mm": 0.25}}
+    if "breakage" in sections:
+        # the placed scenes and their margins were worked out with quartz's modulus in A_F
+        # (the default until the calibration of 2026-12-18): they keep it, so that what they
+        # check does not move with the calibrated value
+        data["breakage"] = {"grain_youngs_modulus_gpa": QUARTZ_GPA}
     for name, values in sections.items():
         data.setdefault(name, {}).update(values)
     return config_from_dict(data)

@@ -77,7 +77,10 @@ def test_single_grain_protocol_table_follows_the_derived_weibull_law(tmp_path):
         "protocol": {"name": "single_grain", "grains": 30},
         "specimen": {"particle_diameter_min_mm": 0.5, "particle_diameter_max_mm": 1.0},
         "compression": {"plate_speed_m_s": 0.05},
-        "breakage": {"enabled": True, "strength_distribution": "weibull", "check_interval_s": 8e-7,
+        # as inputs/single_grain.toml: a lone grain's contact unsoftened, so that the
+        # strongest small grains reach F_lim at the calibrated modulus in A_F
+        "material": {"shear_modulus_gpa": 30.0},
+        "breakage": {"enabled": True, "strength_distribution": "weibull", "check_interval_s": 4e-7,
                      "comminution_limit": 0.0}})
     summary = make_driver(cfg, tmp_path, progress=False).run()
     assert summary["complete"]
