@@ -24,7 +24,7 @@ from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
 from .hold import IncrementalHold, StaticHold, contact_stiffness, hold_masses, stable_masses
-from .replacement import contract_fragments, plan_replacement, ramp_radius
+from .replacement import clear_of_neighbours, contract_fragments, plan_replacement, ramp_radius
 from .strength import particle_strengths
 
 EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
@@ -37,7 +37,10 @@ CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "
                "ke_before": "J", "ke_after_ramp": "J", "ke_bound": "J",
                "hold_time": "s (quasi_static: walls held for the batch's growth and relaxation)",
                "relax_time": "s", "unbalanced_ratio": "at the end of the relaxation",
-               "fragments_moved_inside": "fragments of parents contracted into the container",
+               "fragments_moved_inside": "fragments of parents contracted into the container "
+                                         "or clear of their neighbours",
+               "contraction_min": "smallest factor k by which a parent's fragment pattern was "
+                                  "contracted (1: none)",
                "screened": "1: the pre-screen ended the check (ratio_max is then an upper bound)",
                "in_hold": "1: a check during a hold (static_solve)",
                "hold_steps": "static_solve: steps of the hold that began here (growth + relaxation)",
@@ -304,7 +307,7 @@ class BreakageHook(Hook):
                     ke_before=np.nan, ke_after_ramp=np.nan, ke_bound=np.nan, hold_time=0.0,
                     relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0,
                     in_hold=0, hold_steps=0, relax_steps=0, hold_end=0, stiffened=0,
-                    loading_stiffened=0)
+                    loading_stiffened=0, contraction_min=1.0)
 
     def _assess(self, ctx: StageContext):
         """One check: its row in the checks table and, if particles break, their
@@ -381,8 +384,12 @@ class BreakageHook(Hook):
                                 parents.generation, self.next_id, self.rng)
         self.next_id += len(plan.ids)
         centre, k = ctx.container.fit_inside(parents.position, parents.radius)
+        everyone = engine.particles()
+        k = np.minimum(k, clear_of_neighbours(centre, parents.id, parents.radius, everyone.id,
+                                              everyone.position, everyone.radius))
         moved = contract_fragments(plan, parents.position, centre, k)
         row["fragments_moved_inside"] = int(moved.sum())
+        row["contraction_min"] = float(k.min())
         engine.delete_particles(parents.id)
         engine.create_particles(plan.ids, plan.position, plan.radius_start,
                                 self.loading_mass(plan.mass),
@@ -441,6 +448,7 @@ class BreakageHook(Hook):
             # happened in that run, so 0 is their value
             for key in ("stiffened", "loading_stiffened"):
                 row.setdefault(key, 0)
+            row.setdefault("contraction_min", np.nan)   # not recorded then
         self.growing = [self._batch_from_state(b) for b in st["growing"]]
         self.ended = [self._batch_from_state(b) for b in st["ended"]]
         self._floor = None

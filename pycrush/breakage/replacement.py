@@ -63,6 +63,36 @@ def ramp_radius(radius_start, radius_final, age, duration):
     return radius_start + (radius_final - radius_start) * f
 
 
+CLEAR_FLOOR = 1e-3    # a contraction never below this (a centre inside a neighbour)
+
+
+def clear_of_neighbours(centre, parent_id, radius, ids, positions, radii) -> np.ndarray:
+    """Contraction factor k <= 1 per parent so that the sphere of radius k R about ``centre``
+    touches no other particle: k = min(1, min_j (|centre - x_j| - r_j) / R) over every
+    particle j but the parent itself (``ids``, ``positions``, ``radii``: all particles; a
+    parent breaking in the same batch counts with its whole sphere, so two neighbouring
+    parents' fragments cannot overlap either).
+
+    Why: a loaded parent overlaps each neighbour by its contact's delta, and with the
+    softened DEM contact at the forces of the criterion delta is 10-40 % of R (a grain at
+    1,200 N between like grains: 0.39 mm of 1 mm). Fragments of the pattern that lie in that
+    overlap would start deep inside the neighbour; 45-fragment pieces there are smaller than
+    delta, and were shot out at 20-37 m/s, which lost a particle from a paper-scale run."""
+    centre = np.atleast_2d(np.asarray(centre, float))
+    parent_id = np.asarray(parent_id, np.int64)
+    radius = np.asarray(radius, float)
+    ids = np.asarray(ids, np.int64)
+    positions = np.asarray(positions, float).reshape(-1, 3)
+    radii = np.asarray(radii, float)
+    k = np.ones(len(parent_id))
+    for n, (c, pid, r) in enumerate(zip(centre, parent_id, radius)):
+        gap = np.linalg.norm(positions - c, axis=1) - radii
+        gap = gap[ids != pid]
+        if len(gap):
+            k[n] = np.clip(gap.min() / r, CLEAR_FLOOR, 1.0)
+    return k
+
+
 def contract_fragments(plan: ReplacementPlan, parent_centre, new_centre, k) -> np.ndarray:
     """Move each parent's fragments into its contracted sphere (in place); returns the mask
     of fragments whose parent was contracted. ``new_centre``, ``k``: the container's

@@ -220,3 +220,38 @@ def test_stable_masses_bound_the_stiffest_mode():
     assert m[1] == 1e-3
     omega = np.sqrt(2 * 2.0 * 1e7 / m)
     assert omega[0] * 1e-6 == pytest.approx(0.8) and omega[1] * 1e-6 < 0.8
+
+
+def test_fragments_of_a_parent_pressed_into_neighbours_start_clear_of_them():
+    """Two loaded parents (R 1 mm) 1.6 mm apart (overlap 0.4 mm, as the softened contact
+    gives at the criterion's forces) and a third grain pressing the first by 0.25 mm: the
+    45-fragment patterns contracted by clear_of_neighbours touch no other particle, while
+    the patterns as placed reach 0.3 mm deep into them; a free parent is left as it is."""
+    from pycrush.breakage.replacement import clear_of_neighbours
+    cfg = study_configuration(45)
+    centres = np.array([[0.0, 0.0, 0.0], [1.6e-3, 0.0, 0.0], [0.0, 1.75e-3, 0.0], [9e-3, 9e-3, 9e-3]])
+    radii = np.full(4, 1e-3)
+    ids = np.array([1, 2, 3, 4])
+    breaking = [0, 1, 3]                   # 1 and 2 break together, 3 stays, 4 is free
+    plan = plan_replacement(cfg, ids[breaking], centres[breaking], radii[breaking], [1e-5] * 3,
+                            np.zeros((3, 3)), np.zeros((3, 3)), [0, 0, 0], 100,
+                            np.random.default_rng(2))
+
+    def deepest(x, r, parent_of):
+        """Largest overlap of a fragment with a particle other than its own parent."""
+        worst = 0.0
+        for j in range(4):
+            other = parent_of != ids[j]
+            gap = np.linalg.norm(x[other] - centres[j], axis=1) - r[other] - radii[j]
+            worst = max(worst, -gap.min())
+        return worst
+
+    assert deepest(plan.position, plan.radius_start, plan.parent_of) > 0.25e-3
+    before = plan.position.copy(), plan.radius_start.copy()
+    k = clear_of_neighbours(centres[breaking], ids[breaking], radii[breaking], ids, centres, radii)
+    assert k == pytest.approx([0.6, 0.6, 1.0])
+    contract_fragments(plan, centres[breaking], centres[breaking], k)
+    assert deepest(plan.position, plan.radius_start, plan.parent_of) <= 1e-15
+    free = plan.parent_of == 4                                # the free parent's pattern as placed
+    assert np.array_equal(plan.position[free], before[0][free])
+    assert np.array_equal(plan.radius_start[free], before[1][free])
