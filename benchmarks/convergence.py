@@ -81,6 +81,12 @@ def variants_for(base: dict) -> dict:
     # loading mass scaling at its largest allowed diameter (the smallest original grain: no
     # fragment then sets a smaller step than the specimen before breakage), alone and with
     # the quarter ramp (together the candidate faster default)
+    # the code of 2026-12-18 (fragments clear of their neighbours) at quartz's modulus, the
+    # default before the calibration: against default ensembles run before that day (and
+    # mass scaling with it, against neighbour_clearance)
+    v["neighbour_clearance"] = {"breakage": {"grain_youngs_modulus_gpa": 94.5}}
+    v["mass_scaling_clear"] = {"numerics": {"mass_scaling_fraction": 1.0},
+                               "breakage": {"grain_youngs_modulus_gpa": 94.5}}
     v["mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0}}
     # half the diameter: pieces less heavy (a quarter of the mass factor), a smaller step
     v["mass_scaling_half"] = {"numerics": {"mass_scaling_fraction": 0.5}}
