@@ -287,8 +287,8 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
 
     def _rebalance(self) -> None:
         """Fragments replace grains where the specimen crushes, so the rank that holds that
-        region fills up (at 29,000 particles on 2 ranks one held 16,087, 1.10 x the mean, and
-        the other waited for it every step). After particles were created or deleted, the
+        region fills up (at 29,000 particles on 2 ranks one held 16,087, 1.10 x the mean;
+        re-cutting gained 2.5 % in throughput there, docs/paper-scale.md). After particles were created or deleted, the
         counts are compared here (one small allgather) and LAMMPS' own ``balance`` shifts the
         cuts only where the imbalance exceeds the threshold (so the log gets its lines only
         then); the run that follows sets up again, as after any change of atoms."""
