@@ -159,11 +159,14 @@ class NumericsSection:
     density_scaling: float = _spec(1.0, lo=1.0, hi=1e4,
                                    doc="every mass x this factor (time step grows with its square "
                                        "root; the inertial number too): quasi-static speed-up")
-    mass_scaling_fraction: float = _spec(0.0, lo=0.0, hi=1.0,
+    # on (1) since 2026-12-19: measured against the unscaled run for 4, 9, 21 and 45
+    # fragments (docs/mass-scaling.md), nothing resolved, 1.3-3x faster
+    mass_scaling_fraction: float = _spec(1.0, lo=0.0, hi=1.0,
                                          doc="while loading, fragments whose mass diameter d is "
                                              "below d_s = this x [specimen].particle_diameter_"
                                              "min_mm integrate with m (d_s/d)^2, the time step of "
-                                             "d_s (physical mass kept per atom); 0: off; 1: no "
+                                             "d_s (physical mass kept per atom); 0: off (true "
+                                             "masses, the step of the smallest fragment); 1: no "
                                              "fragment sets a smaller step than the smallest grain")
     loading_stable_omega_dt: float = _spec(1.4, lo=0.0, hi=2.0,
                                            doc="with mass_scaling_fraction > 0: at every breakage "

@@ -52,7 +52,8 @@ def test_mass_conserved_to_round_off_and_counts_follow_the_events(hex_run):
     comp, ev = hex_run["comp"], hex_run["events"]
     m0 = hex_run["attrs"]["mass_initial"]
     assert np.all(np.abs(comp["mass_total"] - m0) / m0 < 1e-12)
-    assert abs(_last(hex_run).mass.sum() - m0) / m0 < 1e-9     # the dump keeps 10 digits
+    # the physical masses (loading mass scaling, on by default, raises the inertial ones)
+    assert abs(_last(hex_run).physical_mass.sum() - m0) / m0 < 1e-9     # the dump keeps 10 digits
     for row in range(len(comp["index"])):
         happened = ev["step"] <= comp["step"][row]
         assert comp["particles"][row] == 7 + np.sum(ev["fragments"][happened] - 1)
@@ -109,28 +110,39 @@ def test_fragments_pressed_into_the_walls_are_moved_inside(hex_run):
 
 
 def test_the_time_step_follows_the_smallest_fragment(tmp_path):
-    """Adaptive step on: after the break, the step is that of the lightest fragment; off:
-    the step stays the grain's (both runs land their snapshots, so only a fragment can
-    lower the step below the grain's)."""
+    """Adaptive step with true masses (loading mass scaling off): after the break, the step is
+    that of the lightest fragment; with mass scaling (the default) it stops at the step of a
+    grain of d_s = d_min; adaptive step off: it stays the grain's (every run lands its
+    snapshots, so only a fragment can lower the step below the grain's)."""
     runs = {}
     centres, radii = hex_layer(R)
-    for adaptive in (True, False):
-        out = tmp_path / str(adaptive)
+    for case, adaptive, fraction in (("true", True, 0.0), ("scaled", True, 1.0), ("off", False, 0.0)):
+        out = tmp_path / case
         out.mkdir()
         cfg = hex_config(adaptive_timestep=adaptive)
         cfg = cfg.__class__(**{**cfg.__dict__, "compression": cfg.compression.__class__(
-            plate_speed_m_s=0.01, displacement_mm=0.4, snapshot_interval_mm=0.2)})
+            plate_speed_m_s=0.01, displacement_mm=0.4, snapshot_interval_mm=0.2),
+            "numerics": cfg.numerics.__class__(**{**cfg.numerics.__dict__,
+                                                  "mass_scaling_fraction": fraction})})
         d = placed_driver(cfg, out, centres, radii, engine="lammps")
         d.run()
-        runs[adaptive] = read_table(out / "results.h5", "compression")["timestep"]
-        if adaptive:
+        runs[case] = read_table(out / "results.h5", "compression")["timestep"]
+        if case == "true":
             last = _last(dict(run_dir=out))
             r_light = (3 * last.mass.min() / (4 * np.pi * cfg.simulation_density)) ** (1 / 3)
-            assert runs[True][-1] <= d.timestep_for(r_light) * (1 + 1e-12)
-    grain_dt = runs[False]
+            assert runs[case][-1] <= d.timestep_for(r_light) * (1 + 1e-12)
+        if case == "scaled":
+            # no fragment sets a smaller step than a grain of d_s (2.2 mm here, below the
+            # 3 mm grains: the step falls by 1.1 / 1.5 at the first break, then no further;
+            # landing on the snapshots shortens a step by less than 1e-4 here: 14,000 steps
+            # between snapshots)
+            d_s = cfg.specimen.d_min
+            assert runs[case][-1] >= d.timestep_for(0.5 * d_s) * (1 - 1e-4)
+    grain_dt = runs["off"]
     assert np.all(grain_dt <= grain_dt[0] * (1 + 1e-9))
     # the fragments of a 4-piece break are 0.63 of the grain: the step drops by that factor
-    assert runs[True][-1] < 0.7 * runs[False][-1]
+    assert runs["true"][-1] < 0.7 * runs["off"][-1]
+    assert runs["true"][-1] < runs["scaled"][-1] < runs["off"][-1]
 
 
 @pytest.mark.mpi

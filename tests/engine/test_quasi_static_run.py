@@ -54,7 +54,7 @@ def test_fragments_leave_the_hold_full_grown_and_mass_is_conserved(held):
     last = read_atom_dump(sorted((held["run_dir"] / "snapshots").glob("atoms.*"))[-1])
     assert not np.any(last.growing)                 # nothing is left growing between holds
     rho = held["cfg"].simulation_density
-    mass_radius = (3 * last.mass / (4 * np.pi * rho)) ** (1 / 3)
+    mass_radius = (3 * last.physical_mass / (4 * np.pi * rho)) ** (1 / 3)
     # every particle has the radius of its mass (the dump keeps 10 digits)
     assert np.allclose(last.radius, mass_radius, rtol=1e-8)
     ev = held["events"]

@@ -84,7 +84,9 @@ def test_adaptive_time_step_keeps_small_fragments_stable(tmp_path):
     for adaptive in (True, False):
         cfg = config(compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.6,
                                   "snapshot_interval_mm": 0.3},
-                     numerics={"timestep_safety": 0.5},
+                     # true masses (loading mass scaling, on by default, would make the
+                     # pieces stable at the grain's step: tests/engine/test_loading_stability_run.py)
+                     numerics={"timestep_safety": 0.5, "mass_scaling_fraction": 0.0},
                      breakage={"enabled": True, "configuration": 45, "check_interval_s": 4.8e-6,
                                "adaptive_timestep": adaptive, "comminution_limit": 0.1,
                                "expansion": "concurrent"})

@@ -20,6 +20,11 @@ RAMP, CAP = 2000, 50_000
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory):
     cfg = hex_config(expansion="static_solve", hold_ramp_steps=RAMP, hold_max_steps=CAP)
+    # true masses while loading, so that every inertial mass outside a hold is the physical
+    # one and a hold must give each back bit for bit (loading mass scaling, on by default,
+    # moves inertial masses at every check: tests/engine/test_loading_stability_run.py)
+    cfg = cfg.__class__(**{**cfg.__dict__, "numerics": cfg.numerics.__class__(
+        **{**cfg.numerics.__dict__, "mass_scaling_fraction": 0.0})})
     run_dir = tmp_path_factory.mktemp("hex_static")
     masses = MassTrace()
     driver = placed_driver(cfg, run_dir, *hex_layer(HEX_R), engine="lammps", hooks=[masses])
@@ -68,7 +73,7 @@ def test_scaled_masses_come_back_exactly_and_mass_is_conserved(solved):
     assert not np.any(last.growing)
     rho = solved["cfg"].simulation_density
     # every particle has the radius of its true mass (the dump keeps 10 digits)
-    assert np.allclose(last.radius, (3 * last.mass / (4 * np.pi * rho)) ** (1 / 3), rtol=1e-8)
+    assert np.allclose(last.radius, (3 * last.physical_mass / (4 * np.pi * rho)) ** (1 / 3), rtol=1e-8)
 
 
 def test_no_fragment_breaks_during_its_own_hold(solved):
