@@ -87,7 +87,10 @@ def variants_for(base: dict) -> dict:
     v["neighbour_clearance"] = {"breakage": {"grain_youngs_modulus_gpa": 94.5}}
     v["mass_scaling_clear"] = {"numerics": {"mass_scaling_fraction": 1.0},
                                "breakage": {"grain_youngs_modulus_gpa": 94.5}}
+    # f = 1 is the default since 2026-12-19 (docs/mass-scaling.md): mass_scaling now equals
+    # the default, and mass_scaling_off (true masses while loading) is the comparison
     v["mass_scaling"] = {"numerics": {"mass_scaling_fraction": 1.0}}
+    v["mass_scaling_off"] = {"numerics": {"mass_scaling_fraction": 0.0}}
     # half the diameter: pieces less heavy (a quarter of the mass factor), a smaller step
     v["mass_scaling_half"] = {"numerics": {"mass_scaling_fraction": 0.5}}
     # the same with the loading masses of size alone, as before 2026-12-17 (fifth session)
