@@ -160,7 +160,7 @@ class NumericsSection:
                                    doc="every mass x this factor (time step grows with its square "
                                        "root; the inertial number too): quasi-static speed-up")
     # on (1) since 2026-12-19: measured against the unscaled run for 4, 9, 21 and 45
-    # fragments (docs/mass-scaling.md), nothing resolved, 1.3-3x faster
+    # fragments (docs/mass-scaling.md), nothing resolved, 1.5-3.5x faster
     mass_scaling_fraction: float = _spec(1.0, lo=0.0, hi=1.0,
                                          doc="while loading, fragments whose mass diameter d is "
                                              "below d_s = this x [specimen].particle_diameter_"
