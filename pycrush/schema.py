@@ -150,6 +150,11 @@ class NumericsSection:
     timestep_safety: float = _spec(0.2, lo=0.0, hi=1.0, lo_open=True,
                                    doc="time step = safety x Rayleigh step of the smallest particle")
     neighbor_skin_fraction: float = _spec(0.1, lo=0.01, hi=1.0, doc="neighbour skin / smallest diameter")
+    neighbor_style: str = _spec("bin", choices=("bin", "multi"),
+                                doc="LAMMPS' neighbour-list binning: bin (one bin size, set by the "
+                                    "largest particle) or multi (bins per size collection: three "
+                                    "diameter classes up to 1.1 x the largest grain; fewer "
+                                    "candidate pairs once small fragments are many)")
     thermo_every: int = _spec(1000, lo=1)
     contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
                              doc="hertz/material: pair granular, Tsuji damping (faithful); "

@@ -219,6 +219,12 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
                     f"NaN or infinite atom coordinates at step {self.step} (LAMMPS: {msg}): "
                     f"numerical blow-up; reduce [numerics].timestep_safety or the plate speed"
                 ) from None
+            if "exceeds interval cutoffs" in msg:
+                raise EngineError(
+                    f"a particle is larger than the largest size class of the multi neighbour "
+                    f"lists at step {self.step} (LAMMPS: {msg}): [numerics].neighbor_style = "
+                    f"\"multi\" sizes its classes up to 1.1 x [specimen].particle_diameter_max_mm; "
+                    f"raise that to the largest diameter, or use \"bin\"") from None
             at = f"{where}: " if where else ""
             raise EngineError(f"{at}LAMMPS: {msg} (command: {cmd.strip()[:200]})") from None
 

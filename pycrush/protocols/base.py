@@ -74,6 +74,21 @@ class Protocol:
     def neighbor_skin(self) -> float:
         return self.cfg.numerics.neighbor_skin_fraction * self.cfg.specimen.d_min
 
+    def neighbor_values(self) -> dict:
+        """Template values of state.lmp's neighbour settings: the skin [m], the binning style
+        and, for ``multi``, the size collections (``neigh_modify collection/interval``: LAMMPS
+        sorts each particle by its diameter into the first class whose bound is not smaller;
+        a particle above the last bound stops the run with LAMMPS' error, so the last bound is
+        1.1 x the largest grain - no fragment is larger than its parent)."""
+        n = self.cfg.numerics
+        values = dict(neighbor_skin=self.neighbor_skin(), neighbor_style=n.neighbor_style,
+                      neighbor_collections="")
+        if n.neighbor_style == "multi":
+            top = 1.1 * self.cfg.specimen.d_max
+            bounds = " ".join(repr(top / 2 ** k) for k in (2, 1, 0))
+            values["neighbor_collections"] = f" collection/interval 3 {bounds}"
+        return values
+
     # ---- life cycle (driver calls)
     def setup(self, driver):
         """Fresh start: system input, walls; returns the container."""

@@ -62,13 +62,13 @@ class Oedometer(Protocol):
         return {
             "system": (["system", "state", "walls", *wall_t, "integrate"],
                        dict(box_xy=s.radius + margin, box_zlo=-margin,
-                            box_zhi=1.6 * s.height + margin, neighbor_skin=self.neighbor_skin(),
+                            box_zhi=1.6 * s.height + margin, **self.neighbor_values(),
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
             "prepare": ([*grow_t, "specimen"], dict(grow_v, density=self.cfg.simulation_density)),
             "consolidate": ([*load_t, "consolidate"], load_v),
             "compress": (["compress"], dict(thermo_every=n.thermo_every)),
             "reload": (["restart", "state", *load_t, "walls", *wall_t, "integrate", "compress"],
-                       dict(load_v, restart_file=restart_file, neighbor_skin=self.neighbor_skin(),
+                       dict(load_v, restart_file=restart_file, **self.neighbor_values(),
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
         }
 

@@ -108,10 +108,10 @@ class SingleGrain(Protocol):
         return {
             "system": (["system", "state", "walls", *wall_t, "integrate", *load_t],
                        dict(load_v, box_xy=margin, box_zlo=-s.d_max, box_zhi=2 * s.d_max,
-                            neighbor_skin=self.neighbor_skin(), timestep=dt,
+                            **self.neighbor_values(), timestep=dt,
                             thermo_every=n.thermo_every, **walls, **wall_v)),
             "reload": (["restart", "state", *load_t, "walls", *wall_t, "integrate"],
-                       dict(load_v, restart_file=restart_file, neighbor_skin=self.neighbor_skin(),
+                       dict(load_v, restart_file=restart_file, **self.neighbor_values(),
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
         }
 

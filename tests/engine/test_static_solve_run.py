@@ -174,3 +174,51 @@ def test_holds_stay_stable_at_more_than_twice_the_step(tmp_path):
     assert np.all(ch["hold_end"][holds] == 1)
     assert np.all(ch["stiffened"][holds] > 0)
     assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)
+
+
+def test_multi_neighbour_lists_give_the_run_of_bin(solved, tmp_path):
+    """[numerics].neighbor_style = "multi" bins particles by size; the pairs it finds are
+    bin's, only their order differs, so sums differ in the last bits. Up to the first breakage
+    (seven grains at one check, certain in this scene) the same scene run with it gives bin's
+    stresses to 1e-9 at every record point, and the same seven grains break at the same
+    check. (After that the fragments' rattling is chaotic: last-bit differences grow, and
+    later events are not compared.)"""
+    import dataclasses
+    cfg = solved["cfg"]
+    # the placed grains are 3 mm: the size classes must reach them ([specimen] diameter max
+    # also sets the box margin, which changes no force); stop soon after the first breakage
+    cfg = dataclasses.replace(
+        cfg, numerics=dataclasses.replace(cfg.numerics, neighbor_style="multi"),
+        specimen=dataclasses.replace(cfg.specimen, particle_diameter_max_mm=3.0),
+        compression=dataclasses.replace(cfg.compression, displacement_mm=0.4))
+    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
+    driver.run()
+    record = (tmp_path / "lammps_input.lmp").read_text()
+    assert "multi\nneigh_modify    delay 0 every 1 check yes collection/interval 3 " in record
+    h5 = tmp_path / "results.h5"
+    ev, rec = read_table(h5, "events"), read_table(h5, "record")
+    ref_ev, ref_rec = solved["events"], read_table(solved["run_dir"] / "results.h5", "record")
+    first = ref_ev["step"][0]
+    assert np.sum(ref_ev["step"] == first) == 7
+    np.testing.assert_array_equal(ev["step"][:7], ref_ev["step"][:7])
+    np.testing.assert_array_equal(np.sort(ev["parent_id"][:7]), np.sort(ref_ev["parent_id"][:7]))
+    before = ref_rec["step"] < first
+    n = int(before.sum())
+    assert n >= 5
+    np.testing.assert_array_equal(rec["step"][:n], ref_rec["step"][:n])
+    np.testing.assert_allclose(rec["stress_vertical"][:n], ref_rec["stress_vertical"][:n], rtol=1e-9)
+    np.testing.assert_allclose(rec["stress_side"][:n], ref_rec["stress_side"][:n], rtol=1e-9)
+
+
+def test_a_particle_above_the_multi_size_classes_is_a_one_line_error(tmp_path):
+    """multi's last size class ends at 1.1 x the largest grain ([specimen] diameter max): a
+    grain placed larger than that stops the run with LAMMPS' reason on one line, not with a
+    wrong neighbour list."""
+    from pycrush.engine import EngineError
+    cfg = config(numerics={"neighbor_style": "multi"},
+                 specimen={"particle_diameter_min_mm": 1.0, "particle_diameter_max_mm": 2.0})
+    centres, radii = hex_layer(1.5e-3)              # 3 mm grains: above 1.1 x 2 mm
+    with pytest.raises(EngineError) as err:
+        placed_driver(cfg, tmp_path, centres, radii, engine="lammps").run()
+    msg = str(err.value)
+    assert "exceeds interval cutoffs" in msg and "particle_diameter_max_mm" in msg and "\n" not in msg
