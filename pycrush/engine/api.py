@@ -66,8 +66,11 @@ class Engine(Protocol):
     def timestep(self) -> float: ...
     def set_timestep(self, dt: float) -> None: ...
     def restart_clock(self, step: int, time: float) -> None: ...
+    after_run: list   # callables, each called after every run (the driver's containment)
+
     def run(self, steps: int) -> int:
-        """Advance ``steps`` steps, fewer if a halt condition is met; returns the steps run."""
+        """Advance ``steps`` steps, fewer if a halt condition is met; returns the steps run;
+        then calls every callable in ``after_run``."""
 
     # ---- static solves (a held expansion): growth and halting inside the engine
     def start_growth(self, ids: np.ndarray, radius_final: np.ndarray, duration: float) -> None:

@@ -75,6 +75,7 @@ class FakeEngine:
         self._codes: dict[str, int] = {}
         self.inputs: list[str] = []
         self.run_seconds, self.run_calls, self.atom_steps = 0.0, 0, 0
+        self.after_run: list = []     # callables run after every run (the driver's containment)
         self.rebalances = 0
         self._step, self._time, self._dt = 0, 0.0, 1e-7
         self._step_offset = 0
@@ -171,6 +172,8 @@ class FakeEngine:
                 break
         self.atom_steps += len(a.id) * ran
         self.run_calls += 1
+        for callback in self.after_run:
+            callback()
         return ran
 
     # ---- static solves: linear radius ramps and a halt rule, as the LAMMPS engine has

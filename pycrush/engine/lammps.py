@@ -143,6 +143,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         self.run_seconds = 0.0        # wall time inside LAMMPS 'run' (overhead benchmarks)
         self.run_calls = 0
         self.atom_steps = 0
+        self.after_run: list = []     # callables run after every run (the driver's containment)
         self.threads = threads
         self.balance = balance
         self._rebalance_due = False   # particles created or deleted since the last balance check
@@ -289,6 +290,8 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
         ran = int(round(self.lmp.get_thermo("step") - first))
         self.atom_steps += self.natoms * ran
         self._dirty = self._topology_changed = self._needs_setup = False
+        for callback in self.after_run:
+            callback()
         return ran
 
     def _rebalance(self) -> None:

@@ -22,6 +22,7 @@ class Container(Protocol):
     def power(self) -> float: ...
     def outside(self, positions: np.ndarray) -> np.ndarray: ...
     def describe_position(self, position: np.ndarray) -> str: ...
+    def touching_inside(self, positions: np.ndarray, radii: np.ndarray) -> np.ndarray: ...
     def fit_inside(self, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
@@ -100,6 +101,19 @@ class Cylinder:
         x = np.asarray(positions, float).reshape(-1, 3)
         rho = np.hypot(x[:, 0], x[:, 1])
         return (rho > self.radius) | (x[:, 2] < self.z_bottom) | (x[:, 2] > self.z_top)
+
+    def touching_inside(self, positions, radii) -> np.ndarray:
+        """The nearest positions at which spheres of ``radii`` touch the container from inside
+        (a centre beyond the side wall comes back to radius R - r at its angle, one beyond a
+        plate to r from it); centres already that far inside stay where they are."""
+        x = np.array(positions, float).reshape(-1, 3)
+        r = np.asarray(radii, float)
+        rho = np.hypot(x[:, 0], x[:, 1])
+        room = np.maximum(self.radius - r, 0.0)
+        scale = np.where(rho > room, room / np.where(rho > 0, rho, 1.0), 1.0)
+        x[:, :2] *= scale[:, None]
+        x[:, 2] = np.clip(x[:, 2], self.z_bottom + r, np.maximum(self.z_top - r, self.z_bottom + r))
+        return x
 
     def describe_position(self, position: np.ndarray) -> str:
         x = np.asarray(position, float)

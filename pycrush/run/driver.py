@@ -27,6 +27,7 @@ from ..mechanics import rayleigh_timestep
 from ..progress import Progress
 from .checkpoint import (CheckpointError, per_atom_columns, read_checkpoint, restart_name, to_json,
                          write_checkpoint)
+from .containment import ReturnEscaped
 from .guards import GuardsHook, RunFailed  # noqa: F401 - RunFailed is part of the API
 from .hooks import EnergyBook, Hook, Snapshot, StageContext
 from .output import OutputHook
@@ -155,6 +156,8 @@ class Driver:
             (self.run_dir / "snapshots").mkdir(exist_ok=True)
         with self._factory(self.run_dir, self.comm, append_log=resuming) as engine:
             self.engine = engine
+            if self.cfg.numerics.return_escaped_max > 0:
+                engine.after_run.append(ReturnEscaped(self, self.cfg.numerics.return_escaped_max))
             engine.check_styles()
             self.lammps_version = engine.version
             try:
@@ -357,4 +360,5 @@ class Driver:
         return dict(name=self.cfg.run.name, protocol=self.protocol.name, run_dir=str(self.run_dir),
                     complete=self.complete, stages=self.protocol.stage_reports,
                     snapshots=len(self.output.rows), events=self.counters["events"],
+                    returned=self.counters.get("returned", 0),
                     warnings=list(self.warnings), wall_time=wallclock.monotonic() - self.t_start)

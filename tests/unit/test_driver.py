@@ -207,7 +207,9 @@ def test_warnings_are_kept_once_and_reach_the_summary(tmp_path, capsys):
         pass
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["warnings"] and summary["warnings"] == d.warnings     # kept once each
-    assert all("the ramp may be too short" in w for w in summary["warnings"])
+    # the fragments that fly out are put back inside, each with a warning of its own
+    ramp = [w for w in summary["warnings"] if "the ramp may be too short" in w]
+    assert ramp and all(w in ramp or "put back touching it" in w for w in summary["warnings"])
     assert capsys.readouterr().err.count("pycrush: warning:") == len(d.warnings)
 
 
