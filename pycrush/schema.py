@@ -190,12 +190,13 @@ class NumericsSection:
                                              "grains cluster, so one rank fills up); 0: never")
     omp_threads: int = _spec(1, lo=1, hi=256, doc="OpenMP threads per MPI rank (LAMMPS OPENMP "
                                                   "package; only hertz/history has /omp pair code)")
-    return_escaped_max: int = _spec(3, lo=0,
+    return_escaped_max: int = _spec(50, lo=0,
                                     doc="after every LAMMPS run, particles whose centre has passed a "
-                                        "wall (a region wall then exerts no force and they leave the "
-                                        "box) are put back touching it from inside, at rest, and "
-                                        "counted with a warning; more than this many at once is a "
-                                        "blow-up and stops the run; 0: any escape stops the run")
+                                        "wall (a region wall then holds them no more and they leave "
+                                        "the box) are put back touching it from inside, at rest, and "
+                                        "counted with a warning; more than this many at once (the "
+                                        "pieces of one 45-fragment breakage are fewer) is a blow-up "
+                                        "and stops the run; 0: any escape stops the run")
     kinetic_energy_limit: float = _spec(1.0, lo=0.0, lo_open=True,
                                         doc="stop the run when the kinetic energy exceeds this x the "
                                             "energy available: plate work during compression + the "

@@ -11,8 +11,9 @@ radius (docs/paper-scale.md, 2026-12-18 and 2026-12-19: 45 and 9 fragments).
 After every engine run, :class:`ReturnEscaped` finds such particles and puts each back where
 it touches the wall from inside, at rest (no energy is added), and books it: a warning, the
 run's ``counters["returned"]``, and the summary. More than ``[numerics].return_escaped_max``
-at once is a blow-up, not a stray fragment, and stops the run as before (0: every escape
-does). A run in which nothing escapes is not touched.
+at once (50; at paper scale 7 pieces of one 21-fragment breakage next to the top plate went
+through it in one run) is a blow-up, not stray fragments, and stops the run as before (0:
+every escape does). A run in which nothing escapes is not touched.
 """
 from __future__ import annotations
 

@@ -27,8 +27,8 @@ class ShootThroughWall(Hook):
     as a fragment shot through a wall during a run would be at its end."""
     name = "shoot"
 
-    def __init__(self):
-        self.chunks, self.done = 0, False
+    def __init__(self, ids=(2,)):
+        self.ids, self.chunks, self.done = np.array(ids), 0, False
 
     def after_chunk(self, ctx, steps):
         self.chunks += 1
@@ -38,11 +38,12 @@ class ShootThroughWall(Hook):
             return None
         self.done = True
         e, c = ctx.engine, ctx.container
-        p = e.particles(np.array([2]))
-        x = p.position[0].copy()
-        unit = x[:2] / np.hypot(*x[:2])
-        x[:2] = unit * (c.radius + p.radius[0] + 0.1e-3)       # clear of the wall, outside
-        e.set_per_atom(p.id, position=x[None, :], velocity=np.r_[SPEED * unit, 0.0][None, :])
+        p = e.particles(self.ids)
+        x = p.position.copy()
+        unit = x[:, :2] / np.hypot(x[:, 0], x[:, 1])[:, None]
+        x[:, :2] = unit * (c.radius + p.radius + 0.1e-3)[:, None]      # clear of the wall, outside
+        v = np.column_stack([SPEED * unit, np.zeros(len(p.id))])
+        e.set_per_atom(p.id, position=x, velocity=v)
         return None
 
 
@@ -94,3 +95,14 @@ def test_touching_inside_puts_centres_one_radius_inside_each_wall():
     np.testing.assert_allclose(y[2], [0.006, 0.0, 0.0045])
     np.testing.assert_array_equal(y[3], x[3])
     assert not c.outside(y).any()
+
+
+def test_more_escapes_at_once_than_allowed_stop_the_run_as_a_blow_up(tmp_path):
+    cfg = hex_scene(return_escaped_max=1)
+    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps",
+                           hooks=[ShootThroughWall(ids=(2, 5))])
+    with pytest.raises(RunFailed, match=r"2 particles passed the container's walls at once .*"
+                                         r"return_escaped_max = 1.*blow-up") as err:
+        driver.run()
+    assert "\n" not in str(err.value)
+    assert (tmp_path / "results.h5").is_file()
