@@ -29,6 +29,8 @@ def headline(a: dict, summary: dict | None = None) -> dict:
         comp = summary.get("stages", {}).get("compress", {})
         row["wall_time_s"] = comp.get("wall_time", np.nan)
         row["atom_steps_per_s"] = comp.get("atom_steps_per_s", np.nan)
+        # particles shot through a wall and put back inside (pycrush/run/containment.py)
+        row["returned"] = int(summary.get("returned", 0))
     return row
 
 
@@ -62,7 +64,7 @@ HEADLINE_NAMES = {
     "events": "breakage events", "particles": "particles (final)",
     "e_start": "e (start of loading)", "e_final": "e (final)",
     "stress_final_MPa": "sigma_v final [MPa]", "wall_time_s": "wall time [s]",
-    "atom_steps_per_s": "atom-steps per s",
+    "atom_steps_per_s": "atom-steps per s", "returned": "particles put back inside",
     "compression_index": "C_c after yield", "p_mean_after_yield_MPa": "mean particle stress after yield [MPa]",
     "onset_stress_MPa": "onset of crushing [MPa]", "anisotropy_final": "Phi_1 - Phi_3 (final)",
     "contacts_final": "contacts (final)", "normal_force_mean_N": "mean f_n (final) [N]",

@@ -67,7 +67,7 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
     first = {v: analyses[ens[v]["names"][0]] for v in variants if ens[v]["names"]}
     figures += overlay_figures(first, out / "seed-1")
     keys = [k for k in ("alpha", "relative_breakage", "p_y_MPa", "events", "particles", "e_start",
-                        "e_final", "stress_final_MPa", "wall_time_s") if k in numeric]
+                        "e_final", "stress_final_MPa", "wall_time_s", "returned") if k in numeric]
     lines = ["# pycrush study report", "",
              f"{len(plan.runs)} runs: {len(variants)} variant(s) of {', '.join(plan.keys) or 'nothing'} "
              f"x {plan.seeds} breakage seed(s); specimen {plan.specimen_mode}. Values are ensemble "
