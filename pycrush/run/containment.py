@@ -1,8 +1,9 @@
 """Particles shot through a wall: put back inside, counted, or the run stops.
 
-LAMMPS' region walls (``fix wall/gran/region``) act on a particle only while its centre is
-inside the region. A particle whose centre has passed a wall feels no force from it any more
-and flies on until it leaves the simulation box, which ends the run ("Lost atoms"). At paper
+A particle whose centre has passed one of LAMMPS' region walls (``fix wall/gran/region``) is
+not held by it any more: a plate then exerts no force on it, the cylinder pushes it outwards
+(docs/lammps-pitfalls.md 23), and it flies on until it leaves the simulation box, which ends
+the run ("Lost atoms"). At paper
 scale this happens to single small fragments: the elastic energy a breaking grain's contacts
 release is taken up by its neighbours, and a piece of a few tens of micrometres hit that way
 near a wall carries more energy than a Hertz contact can absorb before its overlap exceeds its
