@@ -45,7 +45,7 @@ def check_templates(driver, comm) -> None:
 
 
 def cmd_run(args) -> int:
-    from .config import ConfigError, load_config, to_toml
+    from .config import ConfigError, load_config, same_as_saved
     from .engine import EngineError, mpi_world
     from .fragments import PatternError
     from .run import CheckpointError, RunFailed, make_driver, read_checkpoint, run_is_complete
@@ -69,8 +69,7 @@ def cmd_run(args) -> int:
         check_templates(driver, comm)   # template errors before anything is written
         if args.resume:
             read_checkpoint(run_dir)
-            saved = (run_dir / "config.toml").read_text() if (run_dir / "config.toml").is_file() else ""
-            if saved != to_toml(cfg):
+            if not same_as_saved(run_dir / "config.toml", cfg):
                 raise BadInput(f"{args.config} differs from the configuration of {run_dir} "
                                f"(config.toml there); resume with that file")
             if run_is_complete(run_dir):

@@ -26,7 +26,7 @@ from .protocols import PROTOCOLS
 __all__ = ["SECTIONS", "TABLES", "BreakageSection", "CompressionSection", "Config", "ConfigError",
            "ConsolidationSection", "MaterialSection", "NumericsSection", "PRESETS",
            "ProtocolSection", "RunSection", "SpecimenSection", "_spec", "apply_preset",
-           "build_section", "config_from_dict", "load_config", "to_toml"]
+           "build_section", "config_from_dict", "load_config", "same_as_saved", "to_toml"]
 
 
 def _protocol_section(values: dict[str, Any]) -> ProtocolSection:
@@ -82,6 +82,10 @@ def _check_consistency(cfg: Config) -> None:
     if c.snapshot_interval_mm > c.displacement_mm:
         raise ConfigError(f"[compression].snapshot_interval_mm = {c.snapshot_interval_mm:g}: must be <= "
                           f"displacement_mm = {c.displacement_mm:g}")
+    if c.checkpoint_interval_mm >= c.snapshot_interval_mm:
+        raise ConfigError(f"[compression].checkpoint_interval_mm = {c.checkpoint_interval_mm:g}: must "
+                          f"be 0 (checkpoints at snapshots only) or < snapshot_interval_mm = "
+                          f"{c.snapshot_interval_mm:g} (a checkpoint is written at every snapshot)")
 
 
 # Above this time-step safety factor the Rayleigh step stops being accurate at MPa stresses
@@ -184,3 +188,18 @@ def load_config(path: str | Path) -> Config:
         raise ConfigError(f"{path}: no [specimen] table (found {found}); a run configuration "
                           f"states its specimen, e.g. copy inputs/small.toml")
     return config_from_dict(data, source=str(path))
+
+
+def same_as_saved(path: str | Path, cfg: Config) -> bool:
+    """``cfg`` is the configuration saved in ``path`` (a run folder's config.toml), read by
+    this pycrush: a key added to pycrush since the run started takes its default on both
+    sides, so a run of many hours (resumed across sessions or SLURM jobs) stays resumable
+    after an upgrade that adds keys, while any value that differs still counts. A saved file
+    that this pycrush cannot read (a key it no longer knows) is not the same."""
+    path = Path(path)
+    if not path.is_file():
+        return False
+    try:
+        return to_toml(load_config(path)) == to_toml(cfg)
+    except ConfigError:
+        return False

@@ -128,6 +128,11 @@ class CompressionSection:
                                       doc="plate displacement between rows of the dense compression "
                                           "record (results.h5:/record: stresses, height, void ratio; "
                                           "no dumps)")
+    checkpoint_interval_mm: float = _spec(0.0, lo=0.0,
+                                          doc="plate displacement between checkpoints inside a "
+                                              "snapshot interval (0: at snapshots only); a run "
+                                              "stopped by a time limit or a kill loses at most "
+                                              "this much loading when resumed")
     chunk_steps: int = _spec(500, lo=1, doc="longest chunk of steps between hooks (guards, progress)")
     reload_at_checkpoint: bool = _spec(True, doc="after each checkpoint continue from the reloaded "
                                                  "restart, so a resumed run follows the same path")
@@ -143,6 +148,10 @@ class CompressionSection:
     @property
     def snapshot_interval(self) -> float:
         return 1e-3 * self.snapshot_interval_mm
+
+    @property
+    def checkpoint_interval(self) -> float:
+        return 1e-3 * self.checkpoint_interval_mm
 
 
 @dataclass(frozen=True)

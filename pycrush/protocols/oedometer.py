@@ -257,6 +257,7 @@ class Oedometer(Protocol):
         loading = Loading(
             name="compress", coordinate=self.displacement, rate=2.0 * v, targets=[0.0] + targets,
             tolerance=1e-12 * self.cfg.specimen.height, chunk_steps=c.chunk_steps,
+            checkpoint_every=c.checkpoint_interval,
             progress=lambda: dict(strain=f"{100 * self.displacement() / h0:.2f}%",
                                   stress=f"{self.loading_state()['stress_vertical'] / 1e6:.3f} MPa",
                                   particles=engine.natoms, events=driver.counters["events"]))
@@ -270,7 +271,8 @@ class Oedometer(Protocol):
             driver.resume_loading()
             start = resume["snapshot"] + 1
             if driver.progress_enabled:
-                print(f"pycrush: resuming {self.cfg.run.name} from snapshot {resume['snapshot']} "
+                part = f" (checkpoint {resume['part']} after it)" if resume.get("part") else ""
+                print(f"pycrush: resuming {self.cfg.run.name} from snapshot {resume['snapshot']}{part} "
                       f"(displacement {self.displacement() * 1e3:.3f} mm)", flush=True)
         driver.advance(loading, start)
         engine.set_wall_velocity("bottom", 0.0)

@@ -3,6 +3,8 @@ and every hook's state), and the question "is this run folder complete?".
 
 One numbering: a checkpoint written after snapshot k holds ``"snapshot": k`` and its restart
 file is ``checkpoint.<stage>.<k:04d>.restart``; a resumed run continues with target k + 1.
+Checkpoints between snapshots (``[compression].checkpoint_interval_mm``) hold ``"part": j``
+(j-th since snapshot k; 0 at the snapshot) and write ``checkpoint.<stage>.<k:04d>.<j:03d>.restart``.
 """
 from __future__ import annotations
 
@@ -37,9 +39,11 @@ def to_json(obj, **kw) -> str:
     return json.dumps(obj, default=_json_default, **kw)
 
 
-def restart_name(stage: str, snapshot: int | None) -> str:
-    return f"checkpoint.{stage}.restart" if snapshot is None else \
-        f"checkpoint.{stage}.{snapshot:04d}.restart"
+def restart_name(stage: str, snapshot: int | None, part: int = 0) -> str:
+    if snapshot is None:
+        return f"checkpoint.{stage}.restart"
+    return f"checkpoint.{stage}.{snapshot:04d}.restart" if part == 0 else \
+        f"checkpoint.{stage}.{snapshot:04d}.{part:03d}.restart"
 
 
 def write_checkpoint(folder: Path, state: dict) -> None:

@@ -50,6 +50,10 @@ class Loading:
     tolerance : a target is reached when less than this remains [m]
     chunk_steps : chunk length when no hook asks for less; also the progress cadence
     progress : ``() -> dict`` of fields for the progress line (None: no progress line)
+    checkpoint_every : coordinate between checkpoints inside a snapshot interval (0: only at
+        snapshots). Marks are counted from the interval's start, so where they fall depends on
+        the trajectory alone, never on the clock: an uninterrupted run and one resumed from
+        any of its checkpoints take the same path.
     """
     name: str
     coordinate: Callable[[], float]
@@ -58,6 +62,16 @@ class Loading:
     tolerance: float
     chunk_steps: int
     progress: Callable[[], dict] | None = None
+    checkpoint_every: float = 0.0
+
+    def next_mark(self, k: int) -> float:
+        """The coordinate of the next checkpoint inside the interval to ``targets[k]``
+        (``inf`` if none is left before the target)."""
+        if self.checkpoint_every <= 0.0:
+            return math.inf
+        lo, every = self.targets[k - 1], self.checkpoint_every
+        mark = lo + (math.floor((self.coordinate() - lo) / every + 1e-9) + 1) * every
+        return mark if mark < self.targets[k] - self.tolerance else math.inf
 
 
 class Driver:
@@ -104,6 +118,7 @@ class Driver:
         self.lammps_version = 0
         self.ctx: StageContext | None = None
         self._radius_cache: float | None = None
+        self.checkpoint_part = 0       # checkpoints written since the last snapshot
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -227,6 +242,7 @@ class Driver:
         index = len(self.output.rows) - 1
         for k in range(start, len(loading.targets)):
             finished = False
+            mark = loading.next_mark(k)
             while True:
                 rem = loading.targets[k] - loading.coordinate()
                 if rem <= loading.tolerance:
@@ -253,6 +269,13 @@ class Driver:
                 if any(h.finished(ctx) for h in self.hooks):
                     finished = True
                     break
+                if loading.coordinate() >= mark and \
+                        loading.targets[k] - loading.coordinate() > loading.tolerance:
+                    # between snapshots: a restart and the state, no dumps (a run stopped by
+                    # a time limit loses at most this part of an interval)
+                    self.checkpoint(loading.name, index, part=self.checkpoint_part + 1)
+                    ctx = self.context()
+                    mark = loading.next_mark(k)
             index = self.snapshot()
             engine.log_note(f"pycrush: snapshot {index} at step {engine.step}, time "
                             f"{engine.time:.6g} s, {engine.natoms} particles, "
@@ -287,15 +310,18 @@ class Driver:
         return self.loading_elapsed + running
 
     # ------------------------------------------------------------------ checkpoints
-    def checkpoint(self, stage: str, snapshot: int | None = None) -> None:
+    def checkpoint(self, stage: str, snapshot: int | None = None, part: int = 0) -> None:
         """Write a restart file and the state of driver, protocol and hooks; then continue
         from that very restart: an uninterrupted run then follows exactly the path of a run
-        resumed from this checkpoint."""
+        resumed from this checkpoint. ``part`` > 0: the part-th checkpoint after snapshot
+        ``snapshot``, inside the interval to the next one."""
         engine = self.engine
-        restart = restart_name(stage, snapshot)
+        self.checkpoint_part = part
+        restart = restart_name(stage, snapshot, part)
         engine.write_restart(self.run_dir / restart)
         loading = stage in self.protocol.loading_stages
-        state = dict(stage=stage, snapshot=snapshot, restart=restart, per_atom=per_atom_columns(),
+        state = dict(stage=stage, snapshot=snapshot, part=part, restart=restart,
+                     per_atom=per_atom_columns(),
                      dt=engine.timestep,
                      time=engine.time, step=engine.step, walls=engine.wall_state(),
                      simulation_density=self.cfg.simulation_density,
@@ -313,6 +339,7 @@ class Driver:
     def restore(self, state: dict, folder: Path, resuming: bool):
         """Take over a checkpoint's state (resume, or continue another run's checkpoint)."""
         self.protocol.set_state(state["protocol"])
+        self.checkpoint_part = state.get("part", 0)
         if state["driver"] is not None:
             d = state["driver"]
             self.atom_steps, self.warnings = d["atom_steps"], list(d["warnings"])

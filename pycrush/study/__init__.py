@@ -25,7 +25,7 @@ import time
 import tomllib
 from pathlib import Path
 
-from ..config import ConfigError, to_toml
+from ..config import ConfigError, same_as_saved, to_toml
 from ..run.checkpoint import read_checkpoint, run_is_complete
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .plan import RunPlan, StudyPlan, load_study
@@ -114,7 +114,7 @@ def _refuse_changed_runs(plan: StudyPlan, study_dir: Path) -> None:
     fine: their folders do not exist yet."""
     for run in plan.runs:
         saved = study_dir / "runs" / run.variant / f"seed-{run.seed}" / "config.toml"
-        if saved.is_file() and saved.read_text() != to_toml(run.cfg):
+        if saved.is_file() and not same_as_saved(saved, run.cfg):
             raise ConfigError(f"--resume: {saved.parent} was run with another configuration than "
                               f"the study file gives it now; use a new --output or --overwrite")
 

@@ -35,6 +35,7 @@ def test_shipped_inputs_load(root):
     ({"specimen": {"size_distribution": "weibull"}}, r"size_distribution = 'weibull': must be one of 'uniform_number'"),
     ({"specimen": {"height_mm": 6.0}}, r"\[specimen\]\.height_mm = 6: must be >= 2 x"),
     ({"compression": {"displacement_mm": 14.0}}, r"\[compression\]\.displacement_mm = 14: must be <"),
+    ({"compression": {"checkpoint_interval_mm": 0.375}}, r"\[compression\]\.checkpoint_interval_mm = 0.375: must be 0 \(checkpoints at snapshots only\) or < snapshot_interval_mm = 0.375"),
     ({"specimen": {"growth_start_fraction": 0.9}}, r"growth_start_fraction = 0.9: .*solid fraction"),
     ({"run": {"seed": True}}, r"\[run\]\.seed = True"),
     ({"compression": {"plate_speed_m_s": 1.0}}, r"\[compression\]\.plate_speed_m_s = 1: inertial number .* must be <= 0\.123 m/s"),
@@ -176,3 +177,24 @@ def test_breakage_keys_without_enabled_are_noted_not_silently_ignored():
     assert any("not enabled = true: no particle will break" in n for n in cfg.notes)
     quiet = config_from_dict({"breakage": {"enabled": False, "configuration": 9}})
     assert not any("no particle will break" in n for n in quiet.notes)     # said explicitly
+
+
+def test_a_saved_configuration_stays_the_same_when_pycrush_gains_a_key(root, tmp_path):
+    """A run folder's config.toml written before a key existed still resumes (the key takes
+    its default on both sides); a changed value, or a key this pycrush does not know, does not."""
+    from pycrush.config import same_as_saved
+    cfg = load_config(root / "inputs" / "small.toml")
+    saved = tmp_path / "config.toml"
+    text = to_toml(cfg)
+    saved.write_text(text)
+    assert same_as_saved(saved, cfg)
+    # an older pycrush wrote no return_escaped_max (added 2026-12-19 with its default, 50)
+    older = [l for l in text.splitlines() if not l.startswith("return_escaped_max")]
+    assert len(older) == len(text.splitlines()) - 1
+    saved.write_text("\n".join(older) + "\n")
+    assert same_as_saved(saved, cfg)
+    saved.write_text(text.replace("return_escaped_max = 50", "return_escaped_max = 49"))
+    assert not same_as_saved(saved, cfg)
+    saved.write_text(text.replace("return_escaped_max = 50", "return_escaped_max = 50\nno_such_key = 1"))
+    assert not same_as_saved(saved, cfg)
+    assert not same_as_saved(tmp_path / "missing.toml", cfg)
