@@ -63,6 +63,8 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
         if runs:
             curves[v] = {k: curve_mean_se([s[k] for s in runs]) for k in SERIES}
             curves[v]["runs"] = len(runs)
+            curves[v]["record"] = record_mean_se([analyses[n].get("record") or {}
+                                                  for n in ens[v]["names"]])
     figures = band_figures(curves, out) if curves else []
     first = {v: analyses[ens[v]["names"][0]] for v in variants if ens[v]["names"]}
     figures += overlay_figures(first, out / "seed-1")
@@ -109,6 +111,18 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
     path.write_text("\n".join(lines) + "\n")
     _write_h5(out / "study.h5", plan, heads, analyses, numeric)
     return path
+
+
+def record_mean_se(records: list[dict]) -> dict:
+    """Row-by-row mean and standard error of the runs' dense compression records (rows at the
+    same plate displacement in every run: every record_interval_mm and at each snapshot),
+    truncated to the shortest; {} unless every run has one. With a shared specimen the void
+    ratio is the same in every run (the plates' travel is prescribed) and the stress
+    scatters, so the curve is the mean stress at each void ratio."""
+    if not records or any(len(r.get("stress_vertical", ())) == 0 for r in records):
+        return {}
+    return {k: curve_mean_se([r[k] for r in records])
+            for k in ("strain", "void_ratio", "stress_vertical")}
 
 
 def _padded_mean(arrays) -> np.ndarray:

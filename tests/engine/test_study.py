@@ -75,6 +75,35 @@ def test_report_gives_means_with_standard_errors_and_resolved_differences(tiny_s
     assert (out / "report" / "seed-1" / "gradation_number.png").is_file()
 
 
+def test_the_study_compression_curve_is_the_mean_of_the_dense_records(tiny_study):
+    """The e-log sigma band of the report: row by row the mean (and standard error) of the
+    runs' dense records (results.h5:/record), drawn as one dense line per variant with the
+    snapshots as markers - not the three snapshots joined."""
+    from pycrush.analysis.ensemble import curve_mean_se
+    from pycrush.analysis.run import load_analysis
+    from pycrush.plotting.ensemble import plot_compression_curve
+    from pycrush.study.report import record_mean_se
+    out, _ = tiny_study
+    dirs = [_run(out, "configuration-4", s) for s in (1, 2)]
+    raw = [read_table(d / "results.h5", "record") for d in dirs]
+    n = min(len(r["stress_vertical"]) for r in raw)
+    assert n > 30                                  # 0.9 mm at 0.01 mm plus the snapshots
+    analyses = [load_analysis(d) for d in dirs]
+    m = record_mean_se([a["record"] for a in analyses])
+    a, b = (r["stress_vertical"][:n] for r in raw)
+    np.testing.assert_allclose(m["stress_vertical"][0], (a + b) / 2, rtol=1e-12)
+    np.testing.assert_allclose(m["stress_vertical"][1], np.abs(a - b) / 2, rtol=1e-9, atol=1e-9)
+    # a shared specimen and prescribed plates: the same void ratio in both runs, row by row
+    np.testing.assert_allclose(raw[0]["void_ratio"][:n], raw[1]["void_ratio"][:n], rtol=1e-12)
+    assert record_mean_se([analyses[0]["record"], {}]) == {}
+    series = {k: curve_mean_se([x["series"][k] for x in analyses]) for k in ("stress_vertical", "void_ratio")}
+    fig = plot_compression_curve({"configuration-4": {**series, "record": m, "runs": 2}})
+    line, snaps = fig.axes[0].lines[:2]
+    assert len(line.get_xdata()) == int(np.sum(m["stress_vertical"][0] > 0)) > 30
+    assert len(snaps.get_xdata()) == int(np.sum(series["stress_vertical"][0] > 0)) <= 4
+    assert line.get_linestyle() == "-" and snaps.get_linestyle() == "None"
+
+
 def test_study_results_from_python_agree_with_study_h5(tiny_study):
     """pycrush.results on a study folder: a row per run, the numbers study.h5 holds."""
     from pycrush.results import StudyResults, open_results
