@@ -29,7 +29,7 @@ from .api import EngineError, LostAtomsError, NonFiniteError, one_line_error
 from .lammps_atoms import LammpsAtoms
 from .lammps_read import LammpsReading
 from .lammps_record import InputRecord
-from .lammps_solve import GrowthRamp, Halt
+from .lammps_solve import GrowthRamp, Halt, LammpsSolve
 from .lammps_walls import LammpsWalls
 
 REQUIRED_STYLES = [("pair", "granular"), ("fix", "wall/gran/region"), ("fix", "property/atom"),
@@ -91,13 +91,13 @@ def _import_lammps():
     return lammps
 
 
-class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
+class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve):
     """A LAMMPS instance for one run. Use as a context manager.
 
-    Split by job: this class holds the instance, its commands and errors, the clock and the
-    static-solve mechanisms (lammps_solve); reading particles and contacts is
-    :class:`LammpsReading`, the walls :class:`LammpsWalls`, creating and changing particles
-    :class:`LammpsAtoms`.
+    Split by job: this class holds the instance, its commands and errors and the clock;
+    reading particles and contacts is :class:`LammpsReading`, the walls :class:`LammpsWalls`,
+    creating and changing particles :class:`LammpsAtoms`, the static-solve mechanisms (growth
+    ramp, halt rule) :class:`LammpsSolve`.
 
     Parameters
     ----------
@@ -315,26 +315,6 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms):
     def mark_dirty(self) -> None:
         """The next run must set up again ('pre yes')."""
         self._dirty = True
-
-    def start_growth(self, ids, radius_final, duration: float) -> None:
-        """Grow ``ids`` linearly from their radii now to ``radius_final`` within ``duration``
-        seconds of simulated time, every step, inside LAMMPS (masses unchanged)."""
-        self.ramp.start(ids, radius_final, duration)
-
-    def stop_growth(self, ids=None) -> None:
-        """End the ramps of ``ids`` (default: all); radii stay where they are."""
-        self.ramp.stop() if ids is None else self.ramp.remove(ids)
-
-    def set_halt(self, ids, ratio_below: float, speed_below: float, every: int) -> None:
-        """End following runs when particles ``ids`` are static (see lammps_solve.Halt)."""
-        self.halt.set(ids, ratio_below, speed_below, every)
-
-    def clear_halt(self) -> None:
-        self.halt.clear()
-
-    def halt_measure(self) -> tuple[float, float]:
-        """The halt rule's (unbalanced ratio, largest speed in flight [m/s]) after the last run."""
-        return self.halt.measure()
 
     @property
     def timestep(self) -> float:

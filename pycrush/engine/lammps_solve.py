@@ -232,3 +232,28 @@ class Halt:
             self.e.command(cmd)
         self.active = False
         self.e.mark_dirty()
+
+
+class LammpsSolve:
+    """The static-solve hold's side of :class:`~pycrush.engine.lammps.LammpsEngine`: one growth
+    ramp and one halt rule per instance (``self.ramp``, ``self.halt``, made in its __init__)."""
+
+    def start_growth(self, ids, radius_final, duration: float) -> None:
+        """Grow ``ids`` linearly from their radii now to ``radius_final`` within ``duration``
+        seconds of simulated time, every step, inside LAMMPS (masses unchanged)."""
+        self.ramp.start(ids, radius_final, duration)
+
+    def stop_growth(self, ids=None) -> None:
+        """End the ramps of ``ids`` (default: all); radii stay where they are."""
+        self.ramp.stop() if ids is None else self.ramp.remove(ids)
+
+    def set_halt(self, ids, ratio_below: float, speed_below: float, every: int) -> None:
+        """End following runs when particles ``ids`` are static (see lammps_solve.Halt)."""
+        self.halt.set(ids, ratio_below, speed_below, every)
+
+    def clear_halt(self) -> None:
+        self.halt.clear()
+
+    def halt_measure(self) -> tuple[float, float]:
+        """The halt rule's (unbalanced ratio, largest speed in flight [m/s]) after the last run."""
+        return self.halt.measure()
