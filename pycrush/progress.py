@@ -25,7 +25,12 @@ class Progress:
     """
 
     def __init__(self, stage: str, enabled: bool = True, stream=None, every_s: float = 10.0,
-                 label: str = "", clock=time.monotonic):
+                 label: str = "", clock=time.monotonic, sink=None, sink_every_s: float = 30.0):
+        """``sink``: ``sink(dict)`` every ``sink_every_s`` seconds, shown or not (stage,
+        fraction, fields, eta_s, elapsed_s): a run started with -q under a study still tells
+        how far it is (pycrush.run.driver writes it to progress.json)."""
+        self.sink, self.sink_every_s = sink, sink_every_s
+        self._last_sink = -1e9
         self.stage = stage
         self.label = f"{label}: " if label else ""
         self.enabled = enabled
@@ -54,13 +59,17 @@ class Progress:
         return (1.0 - self.fraction) / rate if rate > 0 else float("nan")
 
     def update(self, fraction: float, force: bool = False, **fields) -> None:
-        if not self.enabled:
+        if not (self.enabled or self.sink):
             return
         self.fraction = max(self.fraction, min(max(fraction, 0.0), 1.0))
         now = self.clock()
         self._samples.append((now, self.fraction))
         if len(self._samples) > 2000:       # thin out: the rate needs few samples
             self._samples = deque(list(self._samples)[::2])
+        if self.sink is not None and now - self._last_sink >= self.sink_every_s:
+            self._to_sink(now, fields)
+        if not self.enabled:
+            return
         if not force and now - self._last < self.every_s:
             return
         self._last = now
@@ -76,6 +85,18 @@ class Progress:
             self.stream.write(line + "\n")
         self._line = line
         self.stream.flush()
+
+    def _to_sink(self, now: float, fields: dict) -> None:
+        self._last_sink = now
+        eta = self.eta(now)
+        self.sink(dict(stage=self.stage, fraction=self.fraction, fields=dict(fields),
+                       eta_s=eta if eta == eta else None, elapsed_s=now - self.t0))
+
+    def report(self, fraction: float, **fields) -> None:
+        """The sink now, whatever its interval (the end of a stage), without a display line."""
+        if self.sink is not None:
+            self.fraction = max(self.fraction, min(max(fraction, 0.0), 1.0))
+            self._to_sink(self.clock(), fields)
 
     def done(self, message: str) -> None:
         if not self.enabled:

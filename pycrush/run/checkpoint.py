@@ -17,6 +17,7 @@ from ..io.atomic import write_text
 
 CHECKPOINT = "checkpoint.json"
 SUMMARY = "summary.json"
+PROGRESS = "progress.json"   # how far a running stage is (rewritten every 30 s)
 
 
 class CheckpointError(ValueError):

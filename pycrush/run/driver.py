@@ -25,8 +25,8 @@ from ..io.atomic import write_text
 from ..io.store import write_results
 from ..mechanics import rayleigh_timestep
 from ..progress import Progress
-from .checkpoint import (CheckpointError, per_atom_columns, read_checkpoint, restart_name, to_json,
-                         write_checkpoint)
+from .checkpoint import (PROGRESS, CheckpointError, per_atom_columns, read_checkpoint,
+                         restart_name, to_json, write_checkpoint)
 from .containment import ReturnEscaped
 from .guards import GuardsHook, RunFailed  # noqa: F401 - RunFailed is part of the API
 from .hooks import EnergyBook, Hook, Snapshot, StageContext
@@ -227,7 +227,8 @@ class Driver:
         ctx = self.context()
         engine = self.engine
         prog = Progress(loading.name, self.progress_enabled and loading.progress is not None,
-                        label=self.cfg.run.name)
+                        label=self.cfg.run.name,
+                        sink=self._write_progress if self.is_root and loading.progress else None)
         prog.start_fraction(loading.coordinate() / max(loading.targets[-1], 1e-300))
         # the chunks' own LAMMPS output stays out of log.lammps; a line per snapshot goes in
         engine.quiet_log(True)
@@ -283,8 +284,17 @@ class Driver:
             self.checkpoint(loading.name, index)
             if finished:
                 break
+        if loading.progress is not None:
+            prog.report(loading.coordinate() / max(loading.targets[-1], 1e-300), **loading.progress())
         self._radius_cache = None
         return index
+
+    def _write_progress(self, line: dict) -> None:
+        """progress.json: how far the running stage is (fraction of its coordinate, the
+        progress fields, ETA from the recent rate), rewritten every 30 s; what a study shows
+        of its running runs, and what a user reads of a run started with -q or on SLURM."""
+        line = dict(line, run=self.cfg.run.name, updated=wallclock.time())
+        write_text(self.run_dir / PROGRESS, to_json(line, indent=1))
 
     def _radius_min_cached(self) -> float:
         """Smallest radius present, read once per stage when no hook changes the particles."""

@@ -26,7 +26,7 @@ import tomllib
 from pathlib import Path
 
 from ..config import ConfigError, same_as_saved, to_toml
-from ..run.checkpoint import read_checkpoint, run_is_complete
+from ..run.checkpoint import PROGRESS, read_checkpoint, run_is_complete
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .plan import RunPlan, StudyPlan, load_study
 
@@ -119,9 +119,27 @@ def _refuse_changed_runs(plan: StudyPlan, study_dir: Path) -> None:
                               f"the study file gives it now; use a new --output or --overwrite")
 
 
-def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0) -> dict:
-    """Exit code of every future; a status line every ``quiet_every`` s while waiting."""
-    last = 0.0
+def run_progress(run_dir: Path) -> str:
+    """One line of how far a running run is, from its progress.json ('' if it has none yet)."""
+    try:
+        p = json.loads((Path(run_dir) / PROGRESS).read_text())
+    except (OSError, ValueError):
+        return ""
+    fields = ", ".join(f"{k} {v}" for k, v in p.get("fields", {}).items())
+    eta = p.get("eta_s")
+    eta = f", ETA {eta / 60:.0f} min at the recent rate" if eta is not None else ""
+    age = time.time() - p.get("updated", time.time())
+    stale = f" (as of {age / 60:.0f} min ago)" if age > 120 else ""
+    return (f"{p.get('stage', '?')} {100 * p.get('fraction', 0.0):.1f} % ({fields}), "
+            f"{p.get('elapsed_s', 0.0) / 60:.1f} min in this stage{eta}{stale}")
+
+
+def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0, folders: dict | None = None,
+          detail_every: float = 300.0) -> dict:
+    """Exit code of every future; a status line every ``quiet_every`` s while waiting, and
+    every ``detail_every`` s a line per running run from its progress.json (``folders``: run
+    name -> run folder)."""
+    last, last_detail = 0.0, time.monotonic()
     while True:
         states = {k: ex.state(f) for k, f in futures.items()}
         if all(s == "done" for s in states.values()):
@@ -131,6 +149,12 @@ def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0) -> dict:
             counts = {s: sum(v == s for v in states.values()) for s in ("done", "running", "queued")}
             say(f"study: {what}: {counts['done']} done, {counts['running']} running, "
                 f"{counts['queued']} queued")
+        if folders and time.monotonic() - last_detail > detail_every:
+            last_detail = time.monotonic()
+            for k, st in states.items():
+                line = run_progress(folders[k]) if st == "running" and k in folders else ""
+                if line:
+                    say(f"study:   {k}: {line}")
         time.sleep(0.5)
     codes = {}
     for k, f in futures.items():
@@ -159,7 +183,7 @@ def _prepare_specimens(plan: StudyPlan, study_dir: Path, ex, mpi, resume, say) -
 
 
 def _compress(plan: StudyPlan, study_dir: Path, ex, mpi, resume, failed_specimens, say) -> dict:
-    failed, futures = {}, {}
+    failed, futures, folders = {}, {}, {}
     for run in plan.runs:
         run_dir = study_dir / "runs" / run.variant / f"seed-{run.seed}"
         toml = study_dir / "runs" / run.variant / f"seed-{run.seed}.toml"
@@ -178,7 +202,8 @@ def _compress(plan: StudyPlan, study_dir: Path, ex, mpi, resume, failed_specimen
             args = ["run", str(toml), "-o", str(run_dir), "--overwrite", "-q",
                     "--from-specimen", str(study_dir / "specimens" / run.specimen)]
         futures[run.name] = ex.submit(_pycrush(mpi) + args, log)
-    codes = _wait(ex, futures, say, "runs") if futures else {}
+        folders[run.name] = run_dir
+    codes = _wait(ex, futures, say, "runs", folders=folders) if futures else {}
     for run in plan.runs:
         if run.name in codes and codes[run.name] != 0:
             failed[run.name] = _last_line(study_dir / "logs" / f"{run.variant}_seed-{run.seed}.log")

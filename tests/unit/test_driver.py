@@ -515,3 +515,35 @@ def test_growth_work_per_batch_is_radius_gained_times_contact_force():
     assert work == pytest.approx(expected, rel=1e-12) and min(expected) > 0
     assert all(np.array_equal(b["r_done"], b["r_set"]) for b in batches)   # booked once
     assert np.all(BreakageHook._growth_increment(hook, ends) == 0)
+
+
+def test_a_quiet_run_still_says_how_far_it_is_in_progress_json(tmp_path):
+    """progress.json (what a study shows of its running runs): written with the display off,
+    at the first update and at the end of the stage, where it says 100 %."""
+    cfg = config(compression={"plate_speed_m_s": 0.05})
+    centres, radii = square_layer(2, R)
+    d = placed_driver(cfg, tmp_path, centres, radii)
+    assert not d.progress_enabled
+    d.run()
+    p = json.loads((tmp_path / "progress.json").read_text())
+    assert p["stage"] == "compress" and p["fraction"] == pytest.approx(1.0, abs=1e-9)
+    assert p["run"] == cfg.run.name
+    assert p["fields"]["strain"].endswith("%") and p["fields"]["particles"] == 4
+    assert p["elapsed_s"] >= 0
+
+
+def test_progress_feeds_its_sink_every_interval_shown_or_not():
+    from pycrush.progress import Progress
+    now = [0.0]
+    got = []
+    prog = Progress("compress", enabled=False, clock=lambda: now[0], sink=got.append, sink_every_s=30)
+    for t in range(0, 100, 5):           # fraction 0.01 per second: 100 s to the end
+        now[0] = float(t)
+        prog.update(t / 100, strain=f"{t / 4:.1f}%")
+    assert [g["elapsed_s"] for g in got] == [0.0, 30.0, 60.0, 90.0]
+    assert got[-1]["fraction"] == 0.9 and got[-1]["fields"] == {"strain": "22.5%"}
+    assert got[-1]["eta_s"] == pytest.approx(10.0)
+    assert got[0]["eta_s"] is None        # no rate yet
+    prog.report(0.95, strain="23.8%")
+    assert len(got) == 5 and got[-1]["fraction"] == 0.95
+    assert Progress("x", enabled=False).report(1.0) is None     # no sink: nothing
