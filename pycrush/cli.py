@@ -177,7 +177,7 @@ def cmd_study(args) -> int:
         res = run_study(args.study, executor=args.executor, jobs=args.jobs, mpi=args.mpi,
                         resume=args.resume, output=args.output, overwrite=args.overwrite,
                         quiet=args.quiet, scheduler=args.scheduler, partition=args.partition,
-                        time_min=args.time_min)
+                        time_min=args.time_min, requeues=args.requeues)
     except (ConfigError, FileExistsError, ExecutorError) as exc:
         print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -234,7 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--mpi", type=int, metavar="N", help="run each run on N MPI ranks")
     st.add_argument("--scheduler", help="dask: address of a running scheduler (tcp://host:8786)")
     st.add_argument("--partition", help="slurm: partition")
-    st.add_argument("--time-min", type=int, help="slurm: time limit per run [min]")
+    st.add_argument("--time-min", type=int, help="slurm: time limit per job [min]")
+    st.add_argument("--requeues", type=int, metavar="N",
+                    help="slurm: a job that reaches its time limit is requeued up to N times and "
+                         "continues from the run's last checkpoint (default 3)")
     st.add_argument("--resume", action="store_true", help="skip finished runs, continue unfinished ones")
     st.add_argument("--output", "-o", help="study folder (default: [run].output or runs/<name>)")
     st.add_argument("--overwrite", action="store_true", help="start an existing study folder again")

@@ -14,7 +14,7 @@ Every run is its own process (locally ``--jobs`` at a time, on Dask workers, or 
 jobs), so a run that fails stops alone and is listed in the report with its error;
 ``--resume`` skips finished runs and continues unfinished ones from their checkpoints, under
 every executor. ``[cluster]`` in the study file may set ``executor``, ``jobs``, ``mpi``,
-``scheduler``, ``partition`` and ``time_min`` (command-line flags win).
+``scheduler``, ``partition``, ``time_min`` and ``requeues`` (command-line flags win).
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from .plan import RunPlan, StudyPlan, load_study
 
 __all__ = ["load_study", "run_study", "StudyPlan", "RunPlan", "ExecutorError", "EXECUTORS"]
 
-CLUSTER_KEYS = ("executor", "jobs", "mpi", "scheduler", "partition", "time_min")
+CLUSTER_KEYS = ("executor", "jobs", "mpi", "scheduler", "partition", "time_min", "requeues")
 
 
 def cluster_options(path: Path) -> dict:
@@ -73,7 +73,7 @@ def run_study(study_file: str | Path, executor: str | None = None, jobs: int | N
     executor = executor or opts.get("executor", "local")
     jobs = jobs or opts.get("jobs", 1)
     mpi = mpi or opts.get("mpi", 1)
-    for key in ("scheduler", "partition", "time_min"):
+    for key in ("scheduler", "partition", "time_min", "requeues"):
         if executor_options.get(key) is None and key in opts:
             executor_options[key] = opts[key]
     study_dir = Path(output) if output else plan.cfg.run_dir()
@@ -193,15 +193,18 @@ def _compress(plan: StudyPlan, study_dir: Path, ex, mpi, resume, failed_specimen
             continue
         if resume and run_is_complete(run_dir):
             continue
+        go_on = ["run", str(toml), "-o", str(run_dir), "--resume", "-q"]
         if resume and (run_dir / "checkpoint.json").is_file() and \
                 json.loads((run_dir / "checkpoint.json").read_text())["stage"] in ("compress",):
-            args = ["run", str(toml), "-o", str(run_dir), "--resume", "-q"]
+            args = go_on
         else:
             toml.parent.mkdir(parents=True, exist_ok=True)
             toml.write_text(to_toml(run.cfg))
             args = ["run", str(toml), "-o", str(run_dir), "--overwrite", "-q",
                     "--from-specimen", str(study_dir / "specimens" / run.specimen)]
-        futures[run.name] = ex.submit(_pycrush(mpi) + args, log)
+        # (a SLURM job requeued at its time limit goes on with go_on: executors.RunCommand)
+        futures[run.name] = ex.submit(_pycrush(mpi) + args, log, resume=_pycrush(mpi) + go_on,
+                                      run_dir=run_dir)
         folders[run.name] = run_dir
     codes = _wait(ex, futures, say, "runs", folders=folders) if futures else {}
     for run in plan.runs:

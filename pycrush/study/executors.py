@@ -3,8 +3,10 @@
 - ``local``: this machine, ``jobs`` runs at a time (separate processes);
 - ``dask``: a Dask ``distributed`` scheduler (``--scheduler ADDRESS``), or a LocalCluster of
   ``jobs`` single-threaded workers when no address is given;
-- ``slurm``: SLURM through ``submitit`` (``--partition``, ``--time``, ranks per run); its
-  ``cluster="debug"`` mode runs the jobs in this process (for tests).
+- ``slurm``: SLURM through ``submitit`` (``--partition``, ``--time-min``, ranks per run); a
+  job that reaches its time limit is requeued (``--requeues``, default 3) and resumes from
+  the run's last checkpoint; submitit's ``cluster="local"`` and ``"debug"`` modes run the
+  jobs on this machine (for tests).
 
 Each run's command (``pycrush run ...``, under ``mpiexec -n N`` for N ranks) writes its output
 to the run's log; a future's result is the command's exit code. The scheduler libraries are
@@ -29,6 +31,33 @@ def run_command(cmd: list[str], log: str) -> int:
         return subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT).returncode
 
 
+class RunCommand:
+    """A run's command as a callable job: ``RunCommand(cmd, ...)(log)`` runs it. Under SLURM
+    (submitit) it is checkpointable: a job that reaches its time limit (or is preempted) is
+    requeued by submitit (``checkpoint`` below, called on SLURM's warning signal) and goes
+    on with ``resume`` - ``pycrush run ... --resume`` from the last checkpoint the run wrote
+    itself (``[compression].checkpoint_interval_mm`` bounds what is redone) - or, when the
+    run had not written one yet, starts again with ``cmd``."""
+
+    def __init__(self, cmd: list[str], resume: list[str] | None = None, run_dir: str | None = None):
+        self.cmd, self.resume, self.run_dir = list(cmd), resume, run_dir
+
+    def __call__(self, log: str) -> int:
+        return run_command(self.cmd, log)
+
+    def next_command(self) -> list[str]:
+        if self.resume and self.run_dir and (Path(self.run_dir) / "checkpoint.json").is_file():
+            return list(self.resume)
+        return list(self.cmd)
+
+    def checkpoint(self, log: str):
+        from submitit.helpers import DelayedSubmission
+        with open(log, "a") as fh:
+            fh.write("pycrush study: the job reached its time limit or was preempted; requeued, "
+                     "it continues from the run's last checkpoint\n")
+        return DelayedSubmission(RunCommand(self.next_command(), self.resume, self.run_dir), log)
+
+
 def _need(module: str, executor: str):
     import importlib
     try:
@@ -44,7 +73,7 @@ class LocalExecutor:
     def __init__(self, jobs: int = 1, **_):
         self.pool = ThreadPoolExecutor(max_workers=max(1, jobs))
 
-    def submit(self, cmd: list[str], log: Path):
+    def submit(self, cmd: list[str], log: Path, **_):
         return self.pool.submit(run_command, cmd, str(log))
 
     @staticmethod
@@ -68,7 +97,7 @@ class DaskExecutor:
                                                     processes=True, dashboard_address=None)
             self.client = distributed.Client(self.cluster)
 
-    def submit(self, cmd: list[str], log: Path):
+    def submit(self, cmd: list[str], log: Path, **_):
         return self.client.submit(run_command, cmd, str(log), pure=False)
 
     @staticmethod
@@ -86,16 +115,25 @@ class SlurmExecutor:
     name = "slurm"
 
     def __init__(self, folder: Path, jobs: int = 1, partition: str | None = None,
-                 time_min: int = 60, ranks: int = 1, cluster: str | None = None, **_):
+                 time_min: int = 60, ranks: int = 1, cluster: str | None = None,
+                 requeues: int = 3, **_):
         submitit = _need("submitit", "slurm")
-        self.executor = submitit.AutoExecutor(folder=str(folder), cluster=cluster)
+        if int(requeues) < 0:
+            raise ExecutorError(f"--requeues {requeues}: must be >= 0 (0: a job at its time limit "
+                                f"stops; --resume continues it)")
+        # a job that hits --time-min is requeued this many times (RunCommand.checkpoint)
+        self.requeues = int(requeues)
+        self.executor = submitit.AutoExecutor(folder=str(folder), cluster=cluster,
+                                              slurm_max_num_timeout=self.requeues,
+                                              local_max_num_timeout=self.requeues)
         params = dict(timeout_min=int(time_min), tasks_per_node=1, cpus_per_task=max(1, ranks))
         if partition:
             params["slurm_partition"] = partition
         self.executor.update_parameters(**params)
 
-    def submit(self, cmd: list[str], log: Path):
-        return self.executor.submit(run_command, cmd, str(log))
+    def submit(self, cmd: list[str], log: Path, resume: list[str] | None = None,
+               run_dir: Path | None = None):
+        return self.executor.submit(RunCommand(cmd, resume, str(run_dir) if run_dir else None), str(log))
 
     @staticmethod
     def state(job) -> str:
