@@ -36,3 +36,26 @@ def test_the_slurm_executor_sets_the_requeues_and_refuses_a_negative_count(tmp_p
     assert SlurmExecutor(tmp_path, cluster="local", requeues=2).executor._executor.max_num_timeout == 2
     with pytest.raises(ExecutorError, match=r"--requeues -1: must be >= 0"):
         SlurmExecutor(tmp_path, cluster="slurm", requeues=-1)
+
+
+def test_a_job_at_its_time_limit_is_requeued_and_resumed_end_to_end(tmp_path):
+    """Through submitit's local cluster, which signals a job as SLURM does before its time
+    limit: the first command writes a checkpoint and would run for minutes; at the signal
+    submitit calls RunCommand.checkpoint, requeues, and the second job runs the resume
+    command. (A 12 s limit, the signal 3 s before it.)"""
+    pytest.importorskip("submitit")
+    import sys
+    import time
+    run, log = tmp_path / "run", tmp_path / "run.log"
+    run.mkdir()
+    fresh = [sys.executable, "-c", f"import pathlib, time; pathlib.Path({str(run / 'checkpoint.json')!r})"
+             f".write_text('{{}}'); print('fresh start', flush=True); time.sleep(120)"]
+    go_on = [sys.executable, "-c", "print('resumed', flush=True)"]
+    ex = SlurmExecutor(tmp_path / "submitit", cluster="local", requeues=2)
+    ex.executor._executor.update_parameters(timeout_min=0.2, signal_delay_s=3)   # (local only)
+    t0 = time.monotonic()
+    job = ex.submit(fresh, log, resume=go_on, run_dir=run)
+    assert job.result() == 0
+    assert time.monotonic() - t0 < 60                    # not the 120 s of the first command
+    text = log.read_text()
+    assert text.index("fresh start") < text.index("requeued") < text.index("resumed")
