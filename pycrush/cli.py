@@ -172,7 +172,14 @@ def cmd_report(args) -> int:
 
 def cmd_study(args) -> int:
     from .config import ConfigError
-    from .study import ExecutorError, run_study
+    from .study import ExecutorError, run_study, study_status
+    if args.status:
+        try:
+            print("\n".join(study_status(args.study, output=args.output)))
+        except (ConfigError, FileNotFoundError) as exc:
+            print(f"pycrush: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return EXIT_OK
     try:
         res = run_study(args.study, executor=args.executor, jobs=args.jobs, mpi=args.mpi,
                         resume=args.resume, output=args.output, overwrite=args.overwrite,
@@ -239,6 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="slurm: a job that reaches its time limit is requeued up to N times and "
                          "continues from the run's last checkpoint (default 3)")
     st.add_argument("--resume", action="store_true", help="skip finished runs, continue unfinished ones")
+    st.add_argument("--status", action="store_true",
+                    help="print where every run of the study folder is (complete, unfinished at "
+                         "which strain, failed, not started) and run nothing")
     st.add_argument("--output", "-o", help="study folder (default: [run].output or runs/<name>)")
     st.add_argument("--overwrite", action="store_true", help="start an existing study folder again")
     st.add_argument("--quiet", "-q", action="store_true")

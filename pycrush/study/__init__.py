@@ -30,7 +30,8 @@ from ..run.checkpoint import PROGRESS, read_checkpoint, run_is_complete
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .plan import RunPlan, StudyPlan, load_study
 
-__all__ = ["load_study", "run_study", "StudyPlan", "RunPlan", "ExecutorError", "EXECUTORS"]
+__all__ = ["load_study", "run_study", "study_status", "StudyPlan", "RunPlan", "ExecutorError",
+           "EXECUTORS"]
 
 CLUSTER_KEYS = ("executor", "jobs", "mpi", "scheduler", "partition", "time_min", "requeues")
 
@@ -127,11 +128,66 @@ def run_progress(run_dir: Path) -> str:
         return ""
     fields = ", ".join(f"{k} {v}" for k, v in p.get("fields", {}).items())
     eta = p.get("eta_s")
-    eta = f", ETA {eta / 60:.0f} min at the recent rate" if eta is not None else ""
+    eta = f", ETA {eta / 60:.0f} min at the recent rate" if eta is not None and \
+        p.get("fraction", 0.0) < 1.0 else ""
     age = time.time() - p.get("updated", time.time())
     stale = f" (as of {age / 60:.0f} min ago)" if age > 120 else ""
     return (f"{p.get('stage', '?')} {100 * p.get('fraction', 0.0):.1f} % ({fields}), "
             f"{p.get('elapsed_s', 0.0) / 60:.1f} min in this stage{eta}{stale}")
+
+
+def _checkpoint_strain(state: dict) -> float | None:
+    """The loading strain of an oedometer checkpoint (plate positions at its time, against
+    the heights where loading began), None for another protocol."""
+    proto, walls = state.get("protocol") or {}, state.get("walls") or {}
+    if not {"z_top0", "z_bottom0"} <= set(proto) or not {"top", "bottom"} <= set(walls):
+        return None
+    at = {w: walls[w]["x0"] + walls[w]["v"] * (state["time"] - walls[w]["t0"]) for w in ("top", "bottom")}
+    h0 = proto["z_top0"] - proto["z_bottom0"]
+    return ((proto["z_top0"] - at["top"]) + (at["bottom"] - proto["z_bottom0"])) / h0
+
+
+def study_status(study_file: str | Path, output: str | Path | None = None) -> list[str]:
+    """One line per run of a study folder: complete, unfinished (where its last checkpoint
+    is, and how far progress.json says it got since), failed, or not started. Reads files
+    only: it runs nothing, under any executor (a SLURM study's folder on a login node)."""
+    plan = load_study(study_file)
+    study_dir = Path(output) if output else plan.cfg.run_dir()
+    if not (study_dir / "runs").is_dir():
+        raise FileNotFoundError(f"{study_dir}: no study folder here (start it with pycrush study "
+                                f"{study_file})")
+    lines = []
+    for run in plan.runs:
+        d = study_dir / "runs" / run.variant / f"seed-{run.seed}"
+        log = study_dir / "logs" / f"{run.variant}_seed-{run.seed}.log"
+        if run_is_complete(d):
+            s = json.loads((d / "summary.json").read_text())
+            rep = s.get("stages", {}).get("compress", {})
+            lines.append(f"{run.name}: complete, {s.get('events')} events, {rep.get('particles', '?')} "
+                         f"particles, {rep.get('wall_time', s.get('wall_time', 0)) / 60:.1f} min of loading")
+            continue
+        try:
+            state = read_checkpoint(d)
+        except Exception:   # noqa: BLE001 - no usable checkpoint: not started (or a failed start)
+            state = None
+        if state is None or state["stage"] != "compress":
+            failed = log.is_file() and "failed" in _last_line(log).lower()
+            lines.append(f"{run.name}: " + (f"failed: {_last_line(log)}" if failed else "not started"))
+            continue
+        strain = _checkpoint_strain(state)
+        drv = state.get("driver") or {}
+        where = f"snapshot {state['snapshot']}" + (f" + checkpoint {state['part']}" if state.get("part") else "")
+        line = (f"{run.name}: unfinished, last checkpoint at "
+                + (f"{100 * strain:.2f} % strain " if strain is not None else "")
+                + f"({where}), {drv.get('counters', {}).get('events', '?')} events, "
+                f"{drv.get('loading_elapsed', 0.0) / 60:.1f} min of loading")
+        now = run_progress(d)
+        if now:
+            line += f"; progress.json: {now}"
+        if log.is_file() and "failed" in _last_line(log).lower():
+            line += f"; its last attempt failed: {_last_line(log)}"
+        lines.append(line)
+    return lines
 
 
 def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0, folders: dict | None = None,

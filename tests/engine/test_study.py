@@ -125,19 +125,32 @@ def test_study_results_from_python_agree_with_study_h5(tiny_study):
         study.run("configuration-9")
 
 
-def test_resume_skips_finished_runs_and_continues_the_others(tiny_study, monkeypatch):
+def test_resume_skips_finished_runs_and_continues_the_others(tiny_study, monkeypatch, capsys):
     out, _ = tiny_study
     shutil.rmtree(_run(out, "configuration-45", 2))                      # never ran
     summary = _run(out, "configuration-4", 2) / "summary.json"           # killed mid-way
     s = json.loads(summary.read_text())
     s["complete"] = False
     summary.write_text(json.dumps(s))
+    # pycrush study --status: where each run is, from the files alone
+    from pycrush.cli import main
+    assert main(["study", str(STUDY), "-o", str(out), "--status"]) == 0
+    status = dict(l.split(": ", 1) for l in capsys.readouterr().out.splitlines())
+    assert status["configuration-45/seed-2"] == "not started"
+    assert status["configuration-4/seed-2"].startswith("unfinished, last checkpoint at ")
+    comp = read_table(_run(out, "configuration-4", 2) / "results.h5", "compression")
+    assert f"(snapshot {comp['index'][-1]})" in status["configuration-4/seed-2"]
+    strain = float(status["configuration-4/seed-2"].split(" at ")[1].split(" %")[0])
+    assert strain == pytest.approx(100 * comp["strain"][-1], abs=0.006)   # the last snapshot's
+    assert status["configuration-4/seed-1"].startswith("complete, ")
     commands = []
     real = study_mod.executors.LocalExecutor.submit
     monkeypatch.setattr(study_mod.executors.LocalExecutor, "submit",
-                        lambda self, cmd, log: commands.append(cmd) or real(self, cmd, log))
+                        lambda self, cmd, log, **kw: commands.append(cmd) or real(self, cmd, log, **kw))
     res = study_mod.run_study(STUDY, jobs=2, output=out, resume=True, quiet=True)
     assert len(res["finished"]) == 4 and not res["failed"]
+    assert main(["study", str(STUDY), "-o", str(out), "--status"]) == 0
+    assert capsys.readouterr().out.count(": complete, ") == 4
     joined = sorted(" ".join(c) for c in commands)
     assert len(joined) == 2                                              # no specimen, 2 runs
     assert "--resume" in joined[0] or "--resume" in joined[1]
