@@ -18,6 +18,7 @@ from .. import __version__
 from ..schema import Config, to_toml
 from ..io.atomic import write_text
 from ..io.store import write_results
+from ..machine import describe
 from ..mechanics import rayleigh_timestep
 from .checkpoint import (CheckpointError, per_atom_columns, read_checkpoint,
                          restart_name, to_json, write_checkpoint)
@@ -229,7 +230,7 @@ class Driver(LoadingStages):
         attrs["run"] = dict(pycrush_version=__version__, seed=self.cfg.run.seed,
                             protocol=self.protocol.name, lammps_version=self.lammps_version,
                             mpi_ranks=self.comm.Get_size() if self.comm is not None else 1,
-                            mass_initial=self.protocol.mass_initial or 0.0)
+                            mass_initial=self.protocol.mass_initial or 0.0, machine=describe())
         write_results(self.run_dir / "results.h5", tables, units, attrs)
         write_text(self.run_dir / "summary.json", to_json(self.summary(), indent=2))
 

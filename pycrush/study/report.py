@@ -38,7 +38,7 @@ def _pm(t) -> str:
 def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bool = True) -> Path:
     from ..plotting.ensemble import write_figures as band_figures
     from ..plotting.study import write_figures as overlay_figures
-    heads, analyses = {}, {}
+    heads, analyses, machines = {}, {}, set()
     for run in plan.runs:
         if run.name in failed:
             continue
@@ -47,6 +47,7 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
         a = load_analysis(d)
         analyses[run.name] = a
         heads[run.name] = headline(a, json.loads((d / "summary.json").read_text()))
+        machines.add(_ran_on(d / "results.h5"))
     variants = plan.variants
     numeric = [k for k, v in next(iter(heads.values())).items() if not isinstance(v, str)]
     ens = {}
@@ -74,6 +75,7 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
              f"{len(plan.runs)} runs: {len(variants)} variant(s) of {', '.join(plan.keys) or 'nothing'} "
              f"x {plan.seeds} breakage seed(s); specimen {plan.specimen_mode}. Values are ensemble "
              f"means ± standard errors over the seeds (n runs each).", "",
+             "Wall times are of: " + "; ".join(sorted(machines)) + ".", "",
              "## Headline numbers per variant", "",
              _table(["variant", "n"] + [HEADLINE_NAMES.get(k, k) for k in keys],
                     [[v, len(ens[v]["names"])] + [_pm(ens[v][k]) for k in keys] for v in variants]), ""]
@@ -111,6 +113,17 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
     path.write_text("\n".join(lines) + "\n")
     _write_h5(out / "study.h5", plan, heads, analyses, numeric)
     return path
+
+
+def _ran_on(results: Path) -> str:
+    """Machine, LAMMPS version and MPI ranks a run's results.h5 records (its last part, for
+    a resumed run)."""
+    import h5py
+    with h5py.File(results, "r") as h5:
+        a = dict(h5["run"].attrs) if "run" in h5 else {}
+    ranks = int(a.get("mpi_ranks", 1))
+    return (f"{a.get('machine', 'machine not recorded')}, lammps {a.get('lammps_version', '?')}, "
+            f"{ranks} MPI rank{'s' if ranks > 1 else ''} a run")
 
 
 def record_mean_se(records: list[dict]) -> dict:

@@ -55,6 +55,8 @@ def test_report_gives_means_with_standard_errors_and_resolved_differences(tiny_s
     assert "## Headline numbers per variant" in md and "| configuration-4 | 2 |" in md
     assert " ± " in md and "## Differences between neighbouring variants" in md
     assert "configuration-45 − configuration-4" in md and "nan" not in md
+    from pycrush.machine import describe
+    assert f"Wall times are of: {describe()}, lammps 2025" in md       # where the runs ran
     # a study of the configurations checks the paper's claims, one verdict per claim
     from pycrush.study.claims import CLAIMS
     section = md.split("## The paper's claims on the number of fragments")[1].split("\n## ")[0]
