@@ -203,6 +203,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve):
         the caller describes there itself)."""
         if record:
             self._input.write(cmd)
+        self._version += 1              # cached reads are stale from here (lammps_read)
         try:
             self.lmp.command(cmd)
         except Exception as exc:  # noqa: BLE001 - LAMMPS raises a bare Exception

@@ -28,6 +28,7 @@ class LammpsAtoms:
         before = self.natoms
         self.lmp.create_atoms(n, ids.tolist(), [atom_type] * n, position.ravel().tolist(),
                               None if velocity is None else np.asarray(velocity, float).ravel().tolist())
+        self._version += 1
         self.record(f"created {n} particles (ids {ids.min()}..{ids.max()})")
         if self.natoms != before + n:
             raise EngineError(f"create_particles: asked for {n} particles, LAMMPS created "
@@ -64,6 +65,7 @@ class LammpsAtoms:
             else:
                 arr[li] = np.broadcast_to(np.asarray(value), ids.shape)[mine]
         self._dirty = True
+        self._version += 1
 
     def delete_particles(self, ids: Iterable[int]) -> None:
         ids = [int(i) for i in ids]

@@ -16,7 +16,34 @@ from ..state import ContactTable, ParticleState
 from .api import EngineError, one_line_error
 
 
+def _read_only(obj):
+    """``obj`` (a ParticleState or ContactTable) with its arrays made read-only: a cached
+    read is shared by every caller at that state, so one that changed it in place would
+    change what the others read (it raises instead)."""
+    for value in vars(obj).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return obj
+
+
 class LammpsReading:
+    # Reads of the whole state are cached until anything may have changed it: a check of
+    # the breakage, the loading's mass stabilisation and the containment guard each read
+    # the particles and contacts at the same step (three reads in a row cost 16 % of a
+    # tiny breaking run). Every command, per-atom write and variable change bumps
+    # _version (LammpsEngine); a cached read is kept with the version it was made at.
+    _version = 0
+
+    def _cached(self, key: str, read):
+        hit = self._read_cache.get(key) if hasattr(self, "_read_cache") else None
+        if hit is not None and hit[0] == self._version:
+            return hit[1]
+        value = _read_only(read())
+        self._read_cache = {k: v for k, v in getattr(self, "_read_cache", {}).items()
+                            if v[0] == self._version}
+        self._read_cache[key] = (self._version, value)
+        return value
+
     def _define_measurements(self) -> None:
         """Computes pycrush reads (ids prefixed pc_); their cost is paid only when read."""
         cmds = []
@@ -96,7 +123,13 @@ class LammpsReading:
         return out
 
     def particles(self, ids: np.ndarray | None = None) -> ParticleState:
-        """All particles, or those ``ids`` (gathered from the ranks that own them), by id."""
+        """All particles, or those ``ids`` (gathered from the ranks that own them), by id.
+        All of them: read-only arrays, shared by every caller until the state changes."""
+        if ids is None:
+            return self._cached("particles", self._read_particles)
+        return self._read_particles(ids)
+
+    def _read_particles(self, ids: np.ndarray | None = None) -> ParticleState:
         local = self._fields(self._nlocal())
         if ids is not None:
             keep = np.isin(local["id"], np.asarray(ids, np.int64))
@@ -174,8 +207,12 @@ class LammpsReading:
             self._dirty = self._topology_changed = False
 
     def contacts(self) -> ContactTable:
-        """All compressive contacts, particle-particle and particle-wall (gathered)."""
+        """All compressive contacts, particle-particle and particle-wall (gathered);
+        read-only arrays, shared by every caller until the state changes."""
         self._refresh()
+        return self._cached("contacts", self._read_contacts)
+
+    def _read_contacts(self) -> ContactTable:
         particles = self.particles()
         pairs = tuple(self._gather(a) for a in self._pairs())
         walls = {w: self._gather(self._wall_contacts(w)) for w in self._walls}

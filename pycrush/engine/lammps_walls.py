@@ -34,6 +34,7 @@ class LammpsWalls:
     def _set_variable(self, name: str, value: float) -> None:
         self.record(f"variable {name} = {value!r}")
         self.lmp.set_internal_variable(name, float(value))
+        self._version += 1
 
     def wall_position(self, name: str) -> float:
         return self._variable(f"{name}_x")

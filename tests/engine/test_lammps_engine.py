@@ -48,6 +48,36 @@ def test_engine_creates_particles_and_reads_them_back(tmp_path):
     assert (tmp_path / "lammps_input.lmp").read_text().count("pair_style granular") == 1
 
 
+def test_a_read_is_shared_until_the_state_changes_and_cannot_be_changed_in_place():
+    """particles() and contacts() are read once per state (the breakage check, the loading's
+    mass stabilisation and the containment guard read the same step): the same read-only
+    arrays until a run, a per-atom write, a creation, a deletion or a command."""
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.create_particles([1, 2], [[0, 0, 0.001], [0, 0, -0.00095]], radius=[0.001, 0.001],
+                           mass=[1e-5, 1e-5])
+        s.run(1)
+        c = s.contacts()         # (the first defines its computes: commands)
+        p = s.particles()
+        assert s.particles() is p and s.contacts() is c and len(c) == 1
+        with pytest.raises(ValueError, match="read-only"):
+            p.radius[0] = 0.0
+        with pytest.raises(ValueError, match="read-only"):
+            c.normal_force[0] = 0.0
+        s.set_per_atom([2], velocity=[[0, 0, -0.5]])           # a write: read again
+        assert s.particles() is not p and s.particles().velocity[1, 2] == -0.5
+        z = s.particles().position[1, 2]
+        s.run(10)                                                # a run: read again
+        assert s.particles().position[1, 2] < z
+        assert s.contacts() is not c
+        s.create_particles([3], [[0.005, 0, 0]], radius=[0.001], mass=[1e-5])
+        assert list(s.particles().id) == [1, 2, 3]
+        s.delete_particles([1])
+        assert list(s.particles().id) == [2, 3] and len(s.contacts()) == 0
+        s.command("set atom 2 diameter 0.0015")                  # any command: read again
+        assert s.particles().radius[0] == 0.00075
+
+
 def test_lost_atom_and_bad_command_raise_one_line_naming_the_template(tmp_path):
     (tmp_path / "bad.lmp").write_text("# a template with a typo on line 2\nfix_typo 1 2\n")
     with LammpsEngine(None) as s:

@@ -23,6 +23,20 @@ def tiny_study(tmp_path_factory):
     return out, res
 
 
+def _sweep(path, vary='"breakage.configuration" = [4]', seeds=1):
+    """The tiny study with another sweep, compressed half as far (one snapshot after the
+    start): for the executor and failure tests, which test how runs are dispatched and
+    collected, not what they compute."""
+    text = STUDY.read_text()
+    for old, new in (('vary = { "breakage.configuration" = [4, 45] }\nseeds = 2',
+                      f'vary = {{ {vary} }}\nseeds = {seeds}'),
+                     ("displacement_mm = 0.6", "displacement_mm = 0.3")):
+        assert old in text
+        text = text.replace(old, new)
+    path.write_text(text)
+    return path
+
+
 def _run(out, variant, seed):
     return out / "runs" / variant / f"seed-{seed}"
 
@@ -161,16 +175,16 @@ def test_resume_skips_finished_runs_and_continues_the_others(tiny_study, monkeyp
 
 def test_the_same_sweep_runs_through_dask(tmp_path):
     pytest.importorskip("distributed")
-    res = study_mod.run_study(STUDY, executor="dask", jobs=2, output=tmp_path / "d", quiet=True)
-    assert res["executor"] == "dask" and len(res["finished"]) == 4 and not res["failed"]
+    sweep = _sweep(tmp_path / "sweep.toml", seeds=2)    # two runs, on two Dask workers
+    res = study_mod.run_study(sweep, executor="dask", jobs=2, output=tmp_path / "d", quiet=True)
+    assert res["executor"] == "dask" and not res["failed"]
+    assert sorted(res["finished"]) == ["configuration-4/seed-1", "configuration-4/seed-2"]
     assert (tmp_path / "d" / "report" / "report.md").is_file()
 
 
 def test_slurm_path_through_submitit_local_executor(tmp_path):
     pytest.importorskip("submitit")
-    one = tmp_path / "one.toml"
-    one.write_text(STUDY.read_text().replace('vary = { "breakage.configuration" = [4, 45] }\nseeds = 2',
-                                             'vary = { "breakage.configuration" = [4] }\nseeds = 1'))
+    one = _sweep(tmp_path / "one.toml")
     res = study_mod.run_study(one, executor="slurm", output=tmp_path / "s", quiet=True,
                               cluster="local", time_min=10)
     assert res["executor"] == "slurm" and res["finished"] == ["configuration-4/seed-1"]
@@ -182,10 +196,7 @@ def test_a_failing_variant_does_not_stop_the_others(tmp_path, root):
     shutil.copytree(root / "templates", bad)
     with open(bad / "compress.lmp", "a") as fh:    # LAMMPS refuses this only at compression
         fh.write("unfix no_such_fix\n")
-    sweep = tmp_path / "sweep.toml"
-    sweep.write_text(STUDY.read_text().replace(
-        'vary = { "breakage.configuration" = [4, 45] }\nseeds = 2',
-        f'vary = {{ "run.templates" = ["{root / "templates"}", "{bad}"] }}\nseeds = 1'))
+    sweep = _sweep(tmp_path / "sweep.toml", f'"run.templates" = ["{root / "templates"}", "{bad}"]')
     res = study_mod.run_study(sweep, jobs=2, output=tmp_path / "s", quiet=True)
     assert len(res["finished"]) == 1 and len(res["failed"]) == 1
     (name, error), = res["failed"].items()
