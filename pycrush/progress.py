@@ -31,6 +31,7 @@ class Progress:
         how far it is (pycrush.run.driver writes it to progress.json)."""
         self.sink, self.sink_every_s = sink, sink_every_s
         self._last_sink = -1e9
+        self._fields: dict = {}       # the last fields given (what a heartbeat repeats)
         self.stage = stage
         self.label = f"{label}: " if label else ""
         self.enabled = enabled
@@ -66,6 +67,7 @@ class Progress:
         self._samples.append((now, self.fraction))
         if len(self._samples) > 2000:       # thin out: the rate needs few samples
             self._samples = deque(list(self._samples)[::2])
+        self._fields = dict(fields)
         if self.sink is not None and now - self._last_sink >= self.sink_every_s:
             self._to_sink(now, fields)
         if not self.enabled:
@@ -86,11 +88,23 @@ class Progress:
         self._line = line
         self.stream.flush()
 
-    def _to_sink(self, now: float, fields: dict) -> None:
+    def _to_sink(self, now: float, fields: dict, note: str = "") -> None:
         self._last_sink = now
         eta = self.eta(now)
-        self.sink(dict(stage=self.stage, fraction=self.fraction, fields=dict(fields),
-                       eta_s=eta if eta == eta else None, elapsed_s=now - self.t0))
+        line = dict(stage=self.stage, fraction=self.fraction, fields=dict(fields),
+                    eta_s=eta if eta == eta else None, elapsed_s=now - self.t0)
+        self.sink(dict(line, note=note) if note else line)
+
+    def heartbeat(self, note: str, force: bool = False) -> None:
+        """The sink with the last fields and ``note`` if ``sink_every_s`` has passed since it
+        was last given anything (or ``force``): between two updates a stage can spend many
+        minutes (a paper-scale breakage cascade holds the plates for 10 and more), and a
+        progress.json that stops being rewritten reads like a run that hangs."""
+        if self.sink is None:
+            return
+        now = self.clock()
+        if force or now - self._last_sink >= self.sink_every_s:
+            self._to_sink(now, self._fields, note)
 
     def report(self, fraction: float, **fields) -> None:
         """The sink now, whatever its interval (the end of a stage), without a display line."""

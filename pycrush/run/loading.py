@@ -89,12 +89,19 @@ class LoadingStages:
                         label=self.cfg.run.name,
                         sink=self._write_progress if self.is_root and loading.progress else None)
         prog.start_fraction(loading.coordinate() / max(loading.targets[-1], 1e-300))
+        # progress.json at once (a resumed run's says where it starts), and rewritten every
+        # 30 s while runs go on between two updates, i.e. while the plates are held (a file
+        # write after a run, nothing read from the engine: the trajectory is untouched)
+        prog.heartbeat("starting", force=True)
+        beat = lambda: prog.heartbeat("plates held, fragments relaxing")  # noqa: E731
+        engine.after_run.append(beat)
         # the chunks' own LAMMPS output stays out of log.lammps; a line per snapshot goes in
         engine.quiet_log(True)
         try:
             return self._advance(loading, start, ctx, prog)
         finally:
             engine.quiet_log(False)
+            engine.after_run.remove(beat)
 
     def _advance(self, loading: Loading, start: int, ctx, prog) -> int:
         engine = self.engine

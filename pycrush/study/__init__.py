@@ -132,7 +132,8 @@ def run_progress(run_dir: Path) -> str:
         p.get("fraction", 0.0) < 1.0 else ""
     age = time.time() - p.get("updated", time.time())
     stale = f" (as of {age / 60:.0f} min ago)" if age > 120 else ""
-    return (f"{p.get('stage', '?')} {100 * p.get('fraction', 0.0):.1f} % ({fields}), "
+    note = f"; {p['note']}" if p.get("note") else ""
+    return (f"{p.get('stage', '?')} {100 * p.get('fraction', 0.0):.1f} % ({fields}{note}), "
             f"{p.get('elapsed_s', 0.0) / 60:.1f} min in this stage{eta}{stale}")
 
 

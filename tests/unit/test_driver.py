@@ -2,6 +2,7 @@
 numpy fake engine: no LAMMPS, about a second each. Scenes are hand-placed (tests/scenes.py);
 the fake's linear springs make every outcome here a matter of arithmetic, not of chaos."""
 import json
+import time
 
 import numpy as np
 import pytest
@@ -547,3 +548,52 @@ def test_progress_feeds_its_sink_every_interval_shown_or_not():
     prog.report(0.95, strain="23.8%")
     assert len(got) == 5 and got[-1]["fraction"] == 0.95
     assert Progress("x", enabled=False).report(1.0) is None     # no sink: nothing
+
+
+def test_a_heartbeat_repeats_the_last_fields_between_updates_and_the_study_shows_its_note(tmp_path):
+    """While the plates are held (a cascade of breakage can hold them for minutes) no update
+    comes; the heartbeat after each run rewrites the sink every interval, with the last
+    fields and a note, so a study does not show the run as hanging."""
+    from pycrush.progress import Progress
+    from pycrush.study import run_progress
+    now, got = [0.0], []
+    prog = Progress("compress", enabled=False, clock=lambda: now[0], sink=got.append, sink_every_s=30)
+    prog.heartbeat("starting", force=True)
+    assert got[-1]["note"] == "starting" and got[-1]["fields"] == {}
+    now[0] = 31.0
+    prog.update(0.5, strain="12.0%")
+    assert len(got) == 2 and "note" not in got[-1]
+    for t in (40.0, 55.0):                       # runs in a hold: under the interval
+        now[0] = t
+        prog.heartbeat("plates held")
+    assert len(got) == 2
+    now[0] = 62.0
+    prog.heartbeat("plates held")
+    assert len(got) == 3 and got[-1]["fields"] == {"strain": "12.0%"}
+    assert got[-1]["note"] == "plates held" and got[-1]["elapsed_s"] == 62.0
+    (tmp_path / "progress.json").write_text(json.dumps(dict(got[-1], updated=time.time())))
+    assert "strain 12.0%; plates held" in run_progress(tmp_path)
+
+
+def test_a_run_leaves_only_its_own_after_run_callbacks_and_starts_progress_json_at_once(tmp_path):
+    cfg = config(compression={"plate_speed_m_s": 0.05})
+    centres, radii = square_layer(2, R)
+
+    class FirstChunk(Hook):    # progress.json as the first chunk of the stage ends
+        name = "first_chunk"
+
+        def __init__(self):
+            self.seen, self.engine = [], None
+
+        def after_chunk(self, ctx, steps):
+            if not self.seen:
+                self.seen.append(json.loads((tmp_path / "progress.json").read_text()))
+                self.seen.append(len(ctx.engine.after_run))
+                self.engine = ctx.engine
+    hook = FirstChunk()
+    d = placed_driver(cfg, tmp_path, centres, radii, hooks=[hook])
+    d.run()
+    (first, callbacks) = hook.seen
+    assert first["stage"] == "compress" and first["note"] == "starting"
+    assert callbacks == 2                      # the containment guard and the heartbeat
+    assert len(hook.engine.after_run) == 1     # the heartbeat is gone with its stage
