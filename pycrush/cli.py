@@ -2,8 +2,9 @@
 
 Exit codes: 0 success; 1 the simulation failed (LAMMPS error, lost atoms, NaN, no
 convergence) - files written so far are kept; 2 bad input (configuration, template,
-run folder already exists) - nothing is written; 130 interrupted (Ctrl-C) - files kept,
-``--resume`` continues.
+run folder already exists) - nothing is written; 75 stopped at a checkpoint as asked (a
+``STOP`` file in the run folder, ``pycrush study --stop``) - ``--resume`` continues on the
+same path; 130 interrupted (Ctrl-C) - files kept, ``--resume`` continues.
 """
 from __future__ import annotations
 
@@ -49,6 +50,7 @@ def cmd_run(args) -> int:
     from .engine import EngineError, mpi_world
     from .fragments import PatternError
     from .run import CheckpointError, RunFailed, make_driver, read_checkpoint, run_is_complete
+    from .run.checkpoint import EXIT_STOPPED, STOP, StoppedAtCheckpoint
     from .templates import TemplateError
 
     comm = mpi_world()
@@ -77,6 +79,8 @@ def cmd_run(args) -> int:
                     print(f"pycrush: {run_dir} is already complete")
                 return EXIT_OK
             start_from = run_dir
+            if is_root:       # a STOP left from before would end this run at once
+                (run_dir / STOP).unlink(missing_ok=True)
         else:
             if args.from_specimen:
                 state = read_checkpoint(args.from_specimen)
@@ -95,6 +99,9 @@ def cmd_run(args) -> int:
     except (EngineError, RunFailed) as exc:
         say(f"pycrush: run failed: {exc}\npycrush: files written so far are kept in {run_dir}")
         return EXIT_FAILED
+    except StoppedAtCheckpoint as exc:
+        say(f"pycrush: {exc}; continue with: pycrush run {args.config} -o {run_dir} --resume")
+        return EXIT_STOPPED
     except KeyboardInterrupt:
         say(f"\npycrush: interrupted; files written so far are kept in {run_dir} "
             f"(continue with: pycrush run {args.config} -o {run_dir} --resume)")
@@ -172,7 +179,15 @@ def cmd_report(args) -> int:
 
 def cmd_study(args) -> int:
     from .config import ConfigError
-    from .study import ExecutorError, run_study, study_status
+    from .run.checkpoint import EXIT_STOPPED
+    from .study import ExecutorError, run_study, stop_study, study_status
+    if args.stop:
+        try:
+            print("\n".join(f"pycrush study: {line}" for line in stop_study(args.study, output=args.output)))
+        except (ConfigError, FileNotFoundError) as exc:
+            print(f"pycrush: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return EXIT_OK
     if args.status:
         try:
             print("\n".join(study_status(args.study, output=args.output)))
@@ -191,6 +206,11 @@ def cmd_study(args) -> int:
     except KeyboardInterrupt:
         print("\npycrush: study interrupted; continue with --resume", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if res["stopped"]:
+        print(f"pycrush: study stopped as asked after {res['wall_time']:.0f} s: {len(res['finished'])} "
+              f"runs done, {len(res['stopped'])} to go; continue with: pycrush study {args.study}"
+              + (f" -o {args.output}" if args.output else "") + " --resume")
+        return EXIT_STOPPED
     print(f"pycrush: study finished in {res['wall_time']:.0f} s ({res['executor']}): "
           f"{len(res['finished'])} runs done"
           + (f", {len(res['failed'])} failed" if res["failed"] else "") + f"; report {res['report']}")
@@ -249,6 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--status", action="store_true",
                     help="print where every run of the study folder is (complete, unfinished at "
                          "which strain, failed, not started) and run nothing")
+    st.add_argument("--stop", action="store_true",
+                    help="ask the running study to stop without losing anything: every running "
+                         "run ends at its next checkpoint, queued runs do not start; --resume "
+                         "continues them on the same paths")
     st.add_argument("--output", "-o", help="study folder (default: [run].output or runs/<name>)")
     st.add_argument("--overwrite", action="store_true", help="start an existing study folder again")
     st.add_argument("--quiet", "-q", action="store_true")

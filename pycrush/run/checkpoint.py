@@ -18,10 +18,18 @@ from ..io.atomic import write_text
 CHECKPOINT = "checkpoint.json"
 SUMMARY = "summary.json"
 PROGRESS = "progress.json"   # how far a running stage is (rewritten every 30 s)
+STOP = "STOP"                # a file a user (or `pycrush study --stop`) puts in a running run's
+                             # folder: the run ends at its next checkpoint
+EXIT_STOPPED = 75            # its exit code (EX_TEMPFAIL: nothing wrong, continue later)
 
 
 class CheckpointError(ValueError):
     """No usable checkpoint where one was asked for."""
+
+
+class StoppedAtCheckpoint(Exception):
+    """The run found a STOP file in its folder and ended right after writing a checkpoint:
+    nothing is lost, ``--resume`` continues from there on the same path."""
 
 
 def _json_default(obj):

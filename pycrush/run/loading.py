@@ -17,7 +17,7 @@ from typing import Callable
 
 from ..io.atomic import write_text
 from ..progress import Progress
-from .checkpoint import PROGRESS, to_json
+from .checkpoint import PROGRESS, STOP, StoppedAtCheckpoint, to_json
 from .hooks import EnergyBook, Snapshot, StageContext
 
 
@@ -141,6 +141,7 @@ class LoadingStages:
                     # between snapshots: a restart and the state, no dumps (a run stopped by
                     # a time limit loses at most this part of an interval)
                     self.checkpoint(loading.name, index, part=self.checkpoint_part + 1)
+                    self._stop_if_asked(loading, index)
                     ctx = self.context()
                     mark = loading.next_mark(k)
             index = self.snapshot()
@@ -150,10 +151,26 @@ class LoadingStages:
             self.checkpoint(loading.name, index)
             if finished:
                 break
+            if k < len(loading.targets) - 1:
+                self._stop_if_asked(loading, index)
         if loading.progress is not None:
             prog.report(loading.coordinate() / max(loading.targets[-1], 1e-300), **loading.progress())
         self._radius_cache = None
         return index
+
+    def _stop_if_asked(self, loading: Loading, index: int) -> None:
+        """After a checkpoint: end the run there if its folder has a STOP file (removed, so
+        that --resume goes on). Every rank decides alike (rank 0 looks)."""
+        asked = self.is_root and (self.run_dir / STOP).is_file()
+        if not any(self.engine.allgather(asked)):
+            return
+        if self.is_root:
+            (self.run_dir / STOP).unlink(missing_ok=True)
+        where = f"snapshot {index}" + (f" + checkpoint {self.checkpoint_part}"
+                                       if self.checkpoint_part else "")
+        raise StoppedAtCheckpoint(
+            f"stopped as asked ({STOP} in the run folder) at its checkpoint of stage "
+            f"{loading.name}, {where}, step {self.engine.step}")
 
     def _write_progress(self, line: dict) -> None:
         """progress.json: how far the running stage is (fraction of its coordinate, the

@@ -26,7 +26,8 @@ import tomllib
 from pathlib import Path
 
 from ..config import ConfigError, same_as_saved, to_toml
-from ..run.checkpoint import PROGRESS, read_checkpoint, run_is_complete
+from ..io.atomic import write_text
+from ..run.checkpoint import EXIT_STOPPED, PROGRESS, STOP, read_checkpoint, run_is_complete
 from .executors import EXECUTORS, ExecutorError, make_executor
 from .plan import RunPlan, StudyPlan, load_study
 
@@ -87,25 +88,29 @@ def run_study(study_file: str | Path, executor: str | None = None, jobs: int | N
         _refuse_changed_runs(plan, study_dir)
     for sub in ("logs", "specimens", "runs"):
         (study_dir / sub).mkdir(parents=True, exist_ok=True)
+    (study_dir / STOP).unlink(missing_ok=True)     # a --stop of before is done with
     say = (lambda *a: None) if quiet else (lambda msg: print(msg, flush=True))
     t0 = time.monotonic()
     ex = make_executor(executor, study_dir / "slurm", jobs=jobs, ranks=mpi,
                        **{k: v for k, v in executor_options.items() if v is not None})
     try:
         failed_specimens = _prepare_specimens(plan, study_dir, ex, mpi, resume, say)
-        failed = _compress(plan, study_dir, ex, mpi, resume, failed_specimens, say)
+        failed, stopped = _compress(plan, study_dir, ex, mpi, resume, failed_specimens, say)
     finally:
         ex.close()
-    finished = [r.name for r in plan.runs if r.name not in failed]
+    finished = [r.name for r in plan.runs if r.name not in failed and r.name not in stopped]
     for name, err in failed.items():
         say(f"study: {name} FAILED: {err}")
     report = None
-    if finished:
+    if stopped:          # not over: a report of part of the study would read like all of it
+        say(f"study: stopped as asked: {len(stopped)} runs not finished (at their checkpoints or "
+            f"not started); continue with --resume")
+    elif finished:
         from .report import write_study_report
         report = write_study_report(study_dir, plan, failed, quiet=quiet)
         say(f"study: report in {report}")
     return dict(study_dir=str(study_dir), finished=finished, failed=failed, report=str(report),
-                wall_time=time.monotonic() - t0, executor=executor)
+                wall_time=time.monotonic() - t0, executor=executor, stopped=stopped)
 
 
 def _refuse_changed_runs(plan: StudyPlan, study_dir: Path) -> None:
@@ -261,10 +266,34 @@ def _compress(plan: StudyPlan, study_dir: Path, ex, mpi, resume, failed_specimen
                     "--from-specimen", str(study_dir / "specimens" / run.specimen)]
         # (a SLURM job requeued at its time limit goes on with go_on: executors.RunCommand)
         futures[run.name] = ex.submit(_pycrush(mpi) + args, log, resume=_pycrush(mpi) + go_on,
-                                      run_dir=run_dir)
+                                      run_dir=run_dir, stop_file=study_dir / STOP)
         folders[run.name] = run_dir
     codes = _wait(ex, futures, say, "runs", folders=folders) if futures else {}
+    stopped = []
     for run in plan.runs:
-        if run.name in codes and codes[run.name] != 0:
+        if codes.get(run.name) == EXIT_STOPPED:
+            stopped.append(run.name)
+        elif run.name in codes and codes[run.name] != 0:
             failed[run.name] = _last_line(study_dir / "logs" / f"{run.variant}_seed-{run.seed}.log")
-    return failed
+    return failed, stopped
+
+
+def stop_study(study_file: str | Path, output: str | Path | None = None) -> list[str]:
+    """Ask a running study to stop without losing anything: a STOP file in the study folder
+    (queued runs do not start) and in every unfinished run's folder (a running run ends
+    right after its next checkpoint, within ``[compression].checkpoint_interval_mm`` of plate
+    travel, and exits with EXIT_STOPPED; the study then ends). ``--resume`` continues all of
+    them on the paths they would have taken. Returns what it did, a line each."""
+    plan = load_study(study_file)
+    study_dir = Path(output) if output else plan.cfg.run_dir()
+    if not (study_dir / "runs").is_dir():
+        raise FileNotFoundError(f"{study_dir}: no study folder here")
+    write_text(study_dir / STOP, "asked by pycrush study --stop\n")
+    lines = []
+    for run in plan.runs:
+        d = study_dir / "runs" / run.variant / f"seed-{run.seed}"
+        if d.is_dir() and not run_is_complete(d):
+            write_text(d / STOP, "asked by pycrush study --stop\n")
+            lines.append(f"{run.name}: asked to stop at its next checkpoint")
+    return lines + [f"queued runs of {study_dir} will not start; continue with: pycrush study "
+                    f"{study_file} -o {study_dir} --resume"]

@@ -18,6 +18,8 @@ import subprocess
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from ..run.checkpoint import EXIT_STOPPED
+
 EXECUTORS = ("local", "dask", "slurm")
 
 
@@ -25,9 +27,15 @@ class ExecutorError(ValueError):
     """An executor cannot start (a missing library, a bad option): one line."""
 
 
-def run_command(cmd: list[str], log: str) -> int:
-    """Run ``cmd`` with its output appended to ``log``; returns the exit code."""
+def run_command(cmd: list[str], log: str, stop_file: str | None = None) -> int:
+    """Run ``cmd`` with its output appended to ``log``; returns the exit code. A queued run
+    whose study was asked to stop (``stop_file`` exists when its turn comes) does not start:
+    EXIT_STOPPED."""
     with open(log, "a") as fh:
+        if stop_file and Path(stop_file).is_file():
+            fh.write("pycrush study: not started: the study was asked to stop (--stop); "
+                     "--resume starts it\n")
+            return EXIT_STOPPED
         return subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT).returncode
 
 
@@ -39,11 +47,12 @@ class RunCommand:
     itself (``[compression].checkpoint_interval_mm`` bounds what is redone) - or, when the
     run had not written one yet, starts again with ``cmd``."""
 
-    def __init__(self, cmd: list[str], resume: list[str] | None = None, run_dir: str | None = None):
-        self.cmd, self.resume, self.run_dir = list(cmd), resume, run_dir
+    def __init__(self, cmd: list[str], resume: list[str] | None = None, run_dir: str | None = None,
+                 stop_file: str | None = None):
+        self.cmd, self.resume, self.run_dir, self.stop_file = list(cmd), resume, run_dir, stop_file
 
     def __call__(self, log: str) -> int:
-        return run_command(self.cmd, log)
+        return run_command(self.cmd, log, self.stop_file)
 
     def next_command(self) -> list[str]:
         if self.resume and self.run_dir and (Path(self.run_dir) / "checkpoint.json").is_file():
@@ -55,7 +64,8 @@ class RunCommand:
         with open(log, "a") as fh:
             fh.write("pycrush study: the job reached its time limit or was preempted; requeued, "
                      "it continues from the run's last checkpoint\n")
-        return DelayedSubmission(RunCommand(self.next_command(), self.resume, self.run_dir), log)
+        return DelayedSubmission(RunCommand(self.next_command(), self.resume, self.run_dir,
+                                            self.stop_file), log)
 
 
 def _need(module: str, executor: str):
@@ -73,8 +83,8 @@ class LocalExecutor:
     def __init__(self, jobs: int = 1, **_):
         self.pool = ThreadPoolExecutor(max_workers=max(1, jobs))
 
-    def submit(self, cmd: list[str], log: Path, **_):
-        return self.pool.submit(run_command, cmd, str(log))
+    def submit(self, cmd: list[str], log: Path, stop_file: Path | None = None, **_):
+        return self.pool.submit(run_command, cmd, str(log), str(stop_file) if stop_file else None)
 
     @staticmethod
     def state(future) -> str:
@@ -97,8 +107,9 @@ class DaskExecutor:
                                                     processes=True, dashboard_address=None)
             self.client = distributed.Client(self.cluster)
 
-    def submit(self, cmd: list[str], log: Path, **_):
-        return self.client.submit(run_command, cmd, str(log), pure=False)
+    def submit(self, cmd: list[str], log: Path, stop_file: Path | None = None, **_):
+        return self.client.submit(run_command, cmd, str(log), str(stop_file) if stop_file else None,
+                                  pure=False)
 
     @staticmethod
     def state(future) -> str:
@@ -132,8 +143,9 @@ class SlurmExecutor:
         self.executor.update_parameters(**params)
 
     def submit(self, cmd: list[str], log: Path, resume: list[str] | None = None,
-               run_dir: Path | None = None):
-        return self.executor.submit(RunCommand(cmd, resume, str(run_dir) if run_dir else None), str(log))
+               run_dir: Path | None = None, stop_file: Path | None = None):
+        return self.executor.submit(RunCommand(cmd, resume, str(run_dir) if run_dir else None,
+                                               str(stop_file) if stop_file else None), str(log))
 
     @staticmethod
     def state(job) -> str:

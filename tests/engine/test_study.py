@@ -244,3 +244,46 @@ def test_resume_refuses_runs_made_with_another_configuration(tiny_study, tmp_pat
                                           r"configuration") as exc:
         study_mod.run_study(changed, jobs=1, output=out, resume=True, quiet=True)
     assert "\n" not in str(exc.value)
+
+
+def test_stop_ends_a_running_study_at_checkpoints_and_resume_ends_like_the_uninterrupted_run(
+        tiny_study, tmp_path, capsys):
+    """pycrush study --stop while a run compresses: the run ends at its next checkpoint
+    (snapshot 1 of 2), the study ends without a report and exits 75; --resume finishes the
+    run, and its tables are those of the same run in the study that was never stopped."""
+    import threading
+    import time
+    from pycrush.cli import main
+    from pycrush.run.checkpoint import EXIT_STOPPED
+    text = STUDY.read_text().replace('vary = { "breakage.configuration" = [4, 45] }\nseeds = 2',
+                                     'vary = { "breakage.configuration" = [4] }\nseeds = 1')
+    one = tmp_path / "one.toml"
+    one.write_text(text)
+    out, run = tmp_path / "s", tmp_path / "s" / "runs" / "configuration-4" / "seed-1"
+    got = {}
+    study = threading.Thread(target=lambda: got.update(
+        rc=main(["study", str(one), "-o", str(out), "--jobs", "1", "-q"])))
+    study.start()
+    t0 = time.monotonic()
+    while not ((run / "checkpoint.json").is_file() and
+               json.loads((run / "checkpoint.json").read_text())["stage"] == "compress"):
+        assert time.monotonic() - t0 < 300 and study.is_alive()
+        time.sleep(0.2)
+    assert main(["study", str(one), "-o", str(out), "--stop"]) == 0
+    said = capsys.readouterr().out
+    assert "configuration-4/seed-1: asked to stop at its next checkpoint" in said
+    study.join(timeout=300)
+    assert got["rc"] == EXIT_STOPPED
+    assert "1 to go; continue with: pycrush study" in capsys.readouterr().out
+    assert not (out / "report").exists()
+    assert "stopped as asked" in (out / "logs" / "configuration-4_seed-1.log").read_text()
+    assert json.loads((run / "checkpoint.json").read_text())["snapshot"] == 1
+    assert not (run / "STOP").exists()
+    assert main(["study", str(one), "-o", str(out), "--resume", "-q"]) == 0
+    assert not (out / "STOP").exists()
+    ref = _run(tiny_study[0], "configuration-4", 1) / "results.h5"
+    for table in ("compression", "events"):
+        a, b = read_table(ref, table), read_table(run / "results.h5", table)
+        for k in a:
+            if k != "wall_time":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")

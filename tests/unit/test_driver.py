@@ -1,6 +1,7 @@
 """The driver, the servo, the breakage hook's bookkeeping, checkpoints and the guards on the
 numpy fake engine: no LAMMPS, about a second each. Scenes are hand-placed (tests/scenes.py);
 the fake's linear springs make every outcome here a matter of arithmetic, not of chaos."""
+import dataclasses
 import json
 import time
 
@@ -597,3 +598,39 @@ def test_a_run_leaves_only_its_own_after_run_callbacks_and_starts_progress_json_
     assert first["stage"] == "compress" and first["note"] == "starting"
     assert callbacks == 2                      # the containment guard and the heartbeat
     assert len(hook.engine.after_run) == 1     # the heartbeat is gone with its stage
+
+
+def test_a_stop_file_ends_the_run_at_its_next_checkpoint_and_resume_ends_like_an_uninterrupted_run(tmp_path):
+    """STOP in the run folder (a user, or pycrush study --stop): the run ends right after its
+    next checkpoint - here one between snapshots - with the file removed; --resume then ends
+    exactly where the uninterrupted run ends."""
+    from pycrush.run.checkpoint import StoppedAtCheckpoint
+    cfg = _grain_cfg()
+    cfg = dataclasses.replace(cfg, compression=dataclasses.replace(cfg.compression,
+                                                                    checkpoint_interval_mm=0.05))
+    top = 2 * R
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    full.mkdir(), cut.mkdir()
+    placed_driver(cfg, full, [[0, 0, R]], [R], stiffness=K).run()
+
+    class AskToStop(Hook):        # STOP appears between the 1st and 2nd checkpoint after snapshot 1
+        name = "ask_to_stop"
+
+        def at_snapshot(self, ctx, snap):
+            self.snapshot = snap.index
+
+        def after_chunk(self, ctx, steps):
+            if getattr(self, "snapshot", 0) == 1 and ctx.loading_state()["displacement"] > 0.26e-3:
+                (cut / "STOP").write_text("")
+    with pytest.raises(StoppedAtCheckpoint, match=r"snapshot 1 \+ checkpoint 2"):
+        placed_driver(cfg, cut, [[0, 0, R]], [R], stiffness=K, hooks=[AskToStop()]).run()
+    state = json.loads((cut / "checkpoint.json").read_text())
+    assert (state["snapshot"], state["part"]) == (1, 2) and not (cut / "STOP").exists()
+    resumed = Driver(cfg, cut, PlacedOedometer(cfg, [[0, 0, R]], [R]),
+                     engine_factory=fake_factory(cfg, top, stiffness=K), progress=False)
+    assert resumed.run(start_from=cut)["complete"]
+    for table in ("compression", "events", "checks"):
+        a, b = read_table(full / "results.h5", table), read_table(cut / "results.h5", table)
+        for k in a:
+            if k != "wall_time":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")

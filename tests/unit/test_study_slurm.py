@@ -59,3 +59,22 @@ def test_a_job_at_its_time_limit_is_requeued_and_resumed_end_to_end(tmp_path):
     assert time.monotonic() - t0 < 60                    # not the 120 s of the first command
     text = log.read_text()
     assert text.index("fresh start") < text.index("requeued") < text.index("resumed")
+
+
+def test_a_queued_run_of_a_stopped_study_does_not_start(tmp_path):
+    """pycrush study --stop leaves STOP in the study folder: a run whose turn comes after it
+    returns EXIT_STOPPED without starting (its log says so), under every executor's command;
+    a requeued SLURM job keeps the stop file."""
+    import sys
+    from pycrush.run.checkpoint import EXIT_STOPPED
+    from pycrush.study.executors import run_command
+    marker, log, stop = tmp_path / "ran", tmp_path / "run.log", tmp_path / "STOP"
+    cmd = [sys.executable, "-c", f"open({str(marker)!r}, 'w')"]
+    assert run_command(cmd, str(log), str(stop)) == 0 and marker.is_file()   # no STOP: runs
+    marker.unlink()
+    stop.write_text("")
+    assert run_command(cmd, str(log), str(stop)) == EXIT_STOPPED and not marker.exists()
+    assert RunCommand(cmd, stop_file=str(stop))(str(log)) == EXIT_STOPPED and not marker.exists()
+    assert log.read_text().count("not started: the study was asked to stop") == 2
+    pytest.importorskip("submitit")
+    assert RunCommand(cmd, GO_ON, str(tmp_path), str(stop)).checkpoint(str(log)).function.stop_file == str(stop)
