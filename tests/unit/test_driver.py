@@ -154,6 +154,18 @@ class Crash(Hook):
             raise KeyboardInterrupt
 
 
+def _resume_and_compare(cfg, cut, full, top):
+    """Resume the grain run in ``cut``: its tables end equal to the uninterrupted ``full``'s."""
+    resumed = Driver(cfg, cut, PlacedOedometer(cfg, [[0, 0, R]], [R]),
+                     engine_factory=fake_factory(cfg, top, stiffness=K), progress=False)
+    assert resumed.run(start_from=cut)["complete"]
+    for table in ("compression", "events", "checks"):
+        a, b = read_table(full / "results.h5", table), read_table(cut / "results.h5", table)
+        for k in a:
+            if k != "wall_time":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
+
+
 def test_a_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterrupted_one(tmp_path):
     cfg = _grain_cfg()
     top = 2 * R
@@ -165,14 +177,7 @@ def test_a_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterrupted_on
     with pytest.raises(KeyboardInterrupt):
         placed_driver(cfg, cut, [[0, 0, R]], [R], stiffness=K, hooks=[Crash(3)]).run()
     assert json.loads((cut / "checkpoint.json").read_text())["snapshot"] == 2
-    resumed = Driver(cfg, cut, PlacedOedometer(cfg, [[0, 0, R]], [R]),
-                     engine_factory=fake_factory(cfg, top, stiffness=K), progress=False)
-    assert resumed.run(start_from=cut)["complete"]
-    for table in ("compression", "events", "checks"):
-        a, b = read_table(full / "results.h5", table), read_table(cut / "results.h5", table)
-        for k in a:
-            if k != "wall_time":
-                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
+    _resume_and_compare(cfg, cut, full, top)
 
 
 @pytest.mark.parametrize("how, message", [("escape", "particle 1 escaped the container"),
@@ -626,11 +631,4 @@ def test_a_stop_file_ends_the_run_at_its_next_checkpoint_and_resume_ends_like_an
         placed_driver(cfg, cut, [[0, 0, R]], [R], stiffness=K, hooks=[AskToStop()]).run()
     state = json.loads((cut / "checkpoint.json").read_text())
     assert (state["snapshot"], state["part"]) == (1, 2) and not (cut / "STOP").exists()
-    resumed = Driver(cfg, cut, PlacedOedometer(cfg, [[0, 0, R]], [R]),
-                     engine_factory=fake_factory(cfg, top, stiffness=K), progress=False)
-    assert resumed.run(start_from=cut)["complete"]
-    for table in ("compression", "events", "checks"):
-        a, b = read_table(full / "results.h5", table), read_table(cut / "results.h5", table)
-        for k in a:
-            if k != "wall_time":
-                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
+    _resume_and_compare(cfg, cut, full, top)
