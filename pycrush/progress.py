@@ -32,6 +32,7 @@ class Progress:
         self.sink, self.sink_every_s = sink, sink_every_s
         self._last_sink = -1e9
         self._fields: dict = {}       # the last fields given (what a heartbeat repeats)
+        self._last_update = clock()   # when update() was last called
         self.stage = stage
         self.label = f"{label}: " if label else ""
         self.enabled = enabled
@@ -67,7 +68,7 @@ class Progress:
         self._samples.append((now, self.fraction))
         if len(self._samples) > 2000:       # thin out: the rate needs few samples
             self._samples = deque(list(self._samples)[::2])
-        self._fields = dict(fields)
+        self._fields, self._last_update = dict(fields), now
         if self.sink is not None and now - self._last_sink >= self.sink_every_s:
             self._to_sink(now, fields)
         if not self.enabled:
@@ -96,14 +97,16 @@ class Progress:
         self.sink(dict(line, note=note) if note else line)
 
     def heartbeat(self, note: str, force: bool = False) -> None:
-        """The sink with the last fields and ``note`` if ``sink_every_s`` has passed since it
-        was last given anything (or ``force``): between two updates a stage can spend many
-        minutes (a paper-scale breakage cascade holds the plates for 10 and more), and a
-        progress.json that stops being rewritten reads like a run that hangs."""
+        """The sink with the last fields and ``note`` once no update has come for
+        ``sink_every_s`` and the sink was last given anything that long ago (or ``force``):
+        between two updates a stage can spend many minutes (a paper-scale breakage cascade
+        holds the plates for 10 and more), and a progress.json that stops being rewritten
+        reads like a run that hangs. While updates come, they feed the sink themselves."""
         if self.sink is None:
             return
         now = self.clock()
-        if force or now - self._last_sink >= self.sink_every_s:
+        quiet = min(now - self._last_sink, now - self._last_update)
+        if force or quiet >= self.sink_every_s:
             self._to_sink(now, self._fields, note)
 
     def report(self, fraction: float, **fields) -> None:

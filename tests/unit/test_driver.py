@@ -579,6 +579,11 @@ def test_a_heartbeat_repeats_the_last_fields_between_updates_and_the_study_shows
     assert got[-1]["note"] == "plates held" and got[-1]["elapsed_s"] == 62.0
     (tmp_path / "progress.json").write_text(json.dumps(dict(got[-1], updated=time.time())))
     assert "strain 12.0%; plates held" in run_progress(tmp_path)
+    now[0] = 70.0
+    prog.update(0.6, strain="14.0%")             # the plates move again: updates come
+    now[0] = 95.0                                # 33 s since the sink, 25 s since the update
+    prog.heartbeat("plates held")
+    assert len(got) == 3                          # no note while updates keep coming
 
 
 def test_a_run_leaves_only_its_own_after_run_callbacks_and_starts_progress_json_at_once(tmp_path):
