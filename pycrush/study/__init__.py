@@ -155,18 +155,20 @@ def _checkpoint_strain(state: dict) -> float | None:
 
 def study_status(study_file: str | Path, output: str | Path | None = None) -> list[str]:
     """One line per run of a study folder: complete, unfinished (where its last checkpoint
-    is, and how far progress.json says it got since), failed, or not started. Reads files
-    only: it runs nothing, under any executor (a SLURM study's folder on a login node)."""
+    is, and how far progress.json says it got since), failed, or not started; then a line of
+    totals. Reads files only: it runs nothing, under any executor (a SLURM study's folder on
+    a login node)."""
     plan = load_study(study_file)
     study_dir = Path(output) if output else plan.cfg.run_dir()
     if not (study_dir / "runs").is_dir():
         raise FileNotFoundError(f"{study_dir}: no study folder here (start it with pycrush study "
                                 f"{study_file})")
-    lines = []
+    lines, kinds = [], []
     for run in plan.runs:
         d = study_dir / "runs" / run.variant / f"seed-{run.seed}"
         log = study_dir / "logs" / f"{run.variant}_seed-{run.seed}.log"
         if run_is_complete(d):
+            kinds.append("complete")
             s = json.loads((d / "summary.json").read_text())
             rep = s.get("stages", {}).get("compress", {})
             lines.append(f"{run.name}: complete, {s.get('events')} events, {rep.get('particles', '?')} "
@@ -178,8 +180,10 @@ def study_status(study_file: str | Path, output: str | Path | None = None) -> li
             state = None
         if state is None or state["stage"] != "compress":
             failed = log.is_file() and "failed" in _last_line(log).lower()
+            kinds.append("failed" if failed else "not started")
             lines.append(f"{run.name}: " + (f"failed: {_last_line(log)}" if failed else "not started"))
             continue
+        kinds.append("unfinished")
         strain = _checkpoint_strain(state)
         drv = state.get("driver") or {}
         where = f"snapshot {state['snapshot']}" + (f" + checkpoint {state['part']}" if state.get("part") else "")
@@ -192,8 +196,15 @@ def study_status(study_file: str | Path, output: str | Path | None = None) -> li
             line += f"; progress.json: {now}"
         if log.is_file() and "failed" in _last_line(log).lower():
             line += f"; its last attempt failed: {_last_line(log)}"
+        if (d / STOP).is_file():
+            line += "; asked to stop at its next checkpoint"
         lines.append(line)
-    return lines
+    counts = {k: kinds.count(k) for k in ("complete", "unfinished", "failed", "not started")}
+    return lines + [f"study: {counts['complete']} of {len(lines)} runs complete, "
+                    f"{counts['unfinished']} unfinished, {counts['failed']} failed, "
+                    f"{counts['not started']} not started"
+                    + ("; the study was asked to stop (--resume continues it)"
+                       if (study_dir / STOP).is_file() else "")]
 
 
 def _wait(ex, futures: dict, say, what: str, quiet_every: float = 10.0, folders: dict | None = None,

@@ -153,6 +153,7 @@ def test_resume_skips_finished_runs_and_continues_the_others(tiny_study, monkeyp
     assert main(["study", str(STUDY), "-o", str(out), "--status"]) == 0
     status = dict(l.split(": ", 1) for l in capsys.readouterr().out.splitlines())
     assert status["configuration-45/seed-2"] == "not started"
+    assert status["study"] == "2 of 4 runs complete, 1 unfinished, 0 failed, 1 not started"
     assert status["configuration-4/seed-2"].startswith("unfinished, last checkpoint at ")
     comp = read_table(_run(out, "configuration-4", 2) / "results.h5", "compression")
     assert f"(snapshot {comp['index'][-1]})" in status["configuration-4/seed-2"]
@@ -279,6 +280,10 @@ def test_stop_ends_a_running_study_at_checkpoints_and_resume_ends_like_the_unint
     assert "stopped as asked" in (out / "logs" / "configuration-4_seed-1.log").read_text()
     assert json.loads((run / "checkpoint.json").read_text())["snapshot"] == 1
     assert not (run / "STOP").exists()
+    assert main(["study", str(one), "-o", str(out), "--status"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "study: 0 of 1 runs complete, 1 unfinished, 0 failed, 0 not started; the study was "
+        "asked to stop (--resume continues it)")
     assert main(["study", str(one), "-o", str(out), "--resume", "-q"]) == 0
     assert not (out / "STOP").exists()
     ref = _run(tiny_study[0], "configuration-4", 1) / "results.h5"
