@@ -78,6 +78,12 @@ def variants_for(base: dict) -> dict:
         v["ramp_quarter"] = {"breakage": {"hold_ramp_steps": "x0.25"}}
         # the hold's masses of size alone, as before 2026-12-17 (no stiffness bound)
         v["stability_off"] = {"breakage": {"hold_stable_omega_dt": 0.0}}
+        # the ease_out growth profile at the default ramp and at half of it: does slowing
+        # the end of the growth remove the overshoot that made the linear half ramp break
+        # more (docs/convergence-static_solve.md)?
+        v["ease_out"] = {"breakage": {"hold_ramp_profile": "ease_out"}}
+        v["ease_out_ramp_half"] = {"breakage": {"hold_ramp_profile": "ease_out",
+                                                "hold_ramp_steps": "x0.5"}}
     # loading mass scaling at its largest allowed diameter (the smallest original grain: no
     # fragment then sets a smaller step than the specimen before breakage), alone and with
     # the quarter ramp (together the candidate faster default)

@@ -134,3 +134,18 @@ def hertz_elastic_energy(force, r_star, youngs_modulus: float, poisson_ratio: fl
     e_star = effective_modulus(youngs_modulus, poisson_ratio)
     delta = (np.clip(f, 0.0, None) / (4.0 / 3.0 * e_star * np.sqrt(np.asarray(r_star, float)))) ** (2.0 / 3.0)
     return float(np.sum(0.4 * f * delta))
+
+
+#: Growth-ramp profiles of a hold: the fraction of the radius change reached at the fraction
+#: ``u`` of the ramp's time, and the profile's largest rate relative to the linear one.
+#: ``ease_out`` grows fast while the fragments are loose and slows to rest as they press on
+#: their neighbours (a fast ramp's force overshoot comes from the end of its growth).
+RAMP_PROFILES = {
+    "linear": (lambda u: u, 1.0),
+    "ease_out": (lambda u: 1.0 - (1.0 - u) ** 2, 2.0),
+}
+
+
+def ramp_fraction(u, profile: str = "linear"):
+    """Fraction of a ramp's radius change reached at the fraction ``u`` of its time."""
+    return RAMP_PROFILES[profile][0](np.clip(u, 0.0, 1.0))

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..mechanics import effective_modulus
+from ..mechanics import RAMP_PROFILES, effective_modulus, ramp_fraction
 from ..run.hooks import StageContext
 from .replacement import ramp_radius
 
@@ -277,15 +277,19 @@ class StaticHold:
 
     def _start(self, ctx: StageContext, batch: dict, ramp: float) -> None:
         batch["hold_t0"], batch["hold_t1"] = ctx.time, ctx.time + ramp
-        batch["rate"] = float(np.max(batch["r1"] - batch["r0"])) / ramp
-        ctx.engine.start_growth(batch["ids"], batch["r1"], ramp)
+        profile = self.b.hold_ramp_profile
+        # (the fastest growth along the profile bounds the runs: _chunk)
+        batch["rate"] = float(np.max(batch["r1"] - batch["r0"])) / ramp * RAMP_PROFILES[profile][1]
+        ctx.engine.start_growth(batch["ids"], batch["r1"], ramp, profile=profile)
 
     @staticmethod
     def _update_radii(ctx: StageContext, batches: list[dict]) -> None:
         """Where each ramp is now (for the growth-work book of the next full check)."""
         for bt in batches:
-            f = min(1.0, (ctx.time - bt["hold_t0"]) / max(bt["hold_t1"] - bt["hold_t0"], 1e-300))
-            bt["r_set"] = bt["r0"] + (bt["r1"] - bt["r0"]) * f
+            u = min(1.0, (ctx.time - bt["hold_t0"]) / max(bt["hold_t1"] - bt["hold_t0"], 1e-300))
+            profile = ctx.cfg.breakage.hold_ramp_profile
+            bt["r_set"] = bt["r0"] + (bt["r1"] - bt["r0"]) * (u if profile == "linear" else
+                                                              ramp_fraction(u, profile))
 
     @staticmethod
     def _finish_growth(ctx: StageContext, batches: list[dict]) -> None:

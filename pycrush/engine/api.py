@@ -73,9 +73,11 @@ class Engine(Protocol):
         then calls every callable in ``after_run``."""
 
     # ---- static solves (a held expansion): growth and halting inside the engine
-    def start_growth(self, ids: np.ndarray, radius_final: np.ndarray, duration: float) -> None:
-        """Grow ``ids`` linearly, every step, from their radii now to ``radius_final``, the
-        ramp ending ``duration`` seconds of simulated time from now; masses unchanged."""
+    def start_growth(self, ids: np.ndarray, radius_final: np.ndarray, duration: float,
+                     profile: str = "linear") -> None:
+        """Grow ``ids`` every step from their radii now to ``radius_final``, the ramp ending
+        ``duration`` seconds of simulated time from now, along ``profile`` (linear in time,
+        or another of pycrush.mechanics.RAMP_PROFILES); masses unchanged."""
     def stop_growth(self, ids: np.ndarray | None = None) -> None:
         """End the ramps of ``ids`` (None: all); radii stay where they are."""
     def set_halt(self, ids: np.ndarray, ratio_below: float, speed_below: float,

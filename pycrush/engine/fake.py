@@ -22,6 +22,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from ..mechanics import ramp_fraction
 from ..state import PARTICLE_PROPERTIES, ContactTable, ParticleState
 from .api import EngineError, LostAtomsError
 
@@ -85,6 +86,7 @@ class FakeEngine:
         self._stale = True       # particles changed since the last force computation
         self._growth = {k: np.zeros(0, np.int64 if k == "ids" else float)
                         for k in ("ids", "r0", "r1", "t0", "t1")}
+        self._profile = "linear"  # the growth ramps' profile (pycrush.mechanics.RAMP_PROFILES)
         self._halt: dict | None = None
 
     def _empty(self) -> _Atoms:
@@ -177,7 +179,8 @@ class FakeEngine:
         return ran
 
     # ---- static solves: linear radius ramps and a halt rule, as the LAMMPS engine has
-    def start_growth(self, ids, radius_final, duration: float) -> None:
+    def start_growth(self, ids, radius_final, duration: float, profile: str = "linear") -> None:
+        self._profile = profile
         ids = np.asarray(ids, np.int64)
         p = self.particles(ids)
         order = np.argsort(ids)
@@ -198,7 +201,8 @@ class FakeEngine:
     def _grow(self) -> None:
         g = self._growth
         if len(g["ids"]):
-            f = np.clip((self._time + self._dt - g["t0"]) / np.maximum(g["t1"] - g["t0"], 1e-300), 0, 1)
+            u = np.clip((self._time + self._dt - g["t0"]) / np.maximum(g["t1"] - g["t0"], 1e-300), 0, 1)
+            f = ramp_fraction(u, self._profile)
             self.set_per_atom(g["ids"], radius=g["r0"] + (g["r1"] - g["r0"]) * f)
 
     def set_halt(self, ids, ratio_below: float, speed_below: float, every: int) -> None:

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mechanics import ramp_fraction
+
 MAX_RAMP_GROUPS = 12      # LAMMPS has 32 groups; the templates and pycrush use a few
 
 
@@ -63,36 +65,53 @@ def ramp_classes(rate: np.ndarray, span: np.ndarray, max_groups: int = MAX_RAMP_
 
 
 class GrowthRamp:
-    """Linear radius ramps of some particles, inside LAMMPS (see the module docstring)."""
+    """Radius ramps of some particles, inside LAMMPS (see the module docstring): linear in
+    time, or along a profile of pycrush.mechanics.RAMP_PROFILES planned run by run."""
 
     def __init__(self, engine):
         self.e = engine
         self.ids = np.zeros(0, np.int64)
         self.r_final = np.zeros(0)
         self.t_end = np.zeros(0)
+        self.r_start = np.zeros(0)     # (profiles other than linear: where and when each
+        self.t_start = np.zeros(0)     # ramp began)
+        self.profile = "linear"
         self._groups = 0               # ramp groups defined in LAMMPS now
 
     @property
     def active(self) -> bool:
         return len(self.ids) > 0
 
-    def start(self, ids, radius_final, duration: float) -> None:
+    def start(self, ids, radius_final, duration: float, profile: str = "linear") -> None:
         """Add particles ``ids`` growing from their radius now to ``radius_final``, ending
-        ``duration`` seconds of simulated time from now. Particles already ramping keep
-        their own end."""
+        ``duration`` seconds of simulated time from now, along ``profile``
+        (pycrush.mechanics.RAMP_PROFILES; one profile for all ramps at a time). Particles
+        already ramping keep their own end."""
+        if self.active and profile != self.profile:
+            raise ValueError(f"a {profile} ramp while {self.profile} ramps are running")
+        self.profile = profile
         ids = np.asarray(ids, np.int64)
         keep = ~np.isin(self.ids, ids)
         self.ids = np.concatenate([self.ids[keep], ids])
         self.r_final = np.concatenate([self.r_final[keep], np.asarray(radius_final, float)])
         self.t_end = np.concatenate([self.t_end[keep], np.full(len(ids), self.e.time + duration)])
-        self.e.record(f"{len(ids)} particles (ids {ids.min()}..{ids.max()}) grow linearly to their "
-                      f"final radii by time {self.e.time + duration!r}: before every run a fix "
-                      f"adapt per group of equal rate (pc_ramp*), removed after it")
+        if profile != "linear":          # (a linear ramp plans from the radius now alone)
+            order = np.argsort(ids)
+            r_now = np.empty(len(ids))
+            r_now[order] = self.e.particles(ids[order]).radius
+            self.r_start = np.concatenate([self.r_start[keep], r_now])
+            self.t_start = np.concatenate([self.t_start[keep], np.full(len(ids), self.e.time)])
+        self.e.record(f"{len(ids)} particles (ids {ids.min()}..{ids.max()}) grow "
+                      + ("linearly" if profile == "linear" else f"along the {profile} profile")
+                      + f" to their final radii by time {self.e.time + duration!r}: before every "
+                      f"run a fix adapt per group of equal rate (pc_ramp*), removed after it")
 
     def remove(self, ids) -> None:
         """Stop ramping ``ids`` (their radius stays where it is)."""
         keep = ~np.isin(self.ids, np.asarray(ids, np.int64))
         self.ids, self.r_final, self.t_end = self.ids[keep], self.r_final[keep], self.t_end[keep]
+        if self.profile != "linear":
+            self.r_start, self.t_start = self.r_start[keep], self.t_start[keep]
 
     def stop(self) -> None:
         self.remove(self.ids)
@@ -108,8 +127,15 @@ class GrowthRamp:
         ids, r_final, t_end = self.ids[order], self.r_final[order], self.t_end[order]
         r_now = self.e.particles(ids).radius
         left = np.maximum(t_end - now, dt)                  # the rest of each ramp [s]
-        rate = np.maximum(r_final - r_now, 0.0) / r_now / left
-        span = np.minimum(left, run)
+        if self.profile == "linear":
+            rate = np.maximum(r_final - r_now, 0.0) / r_now / left
+            span = np.minimum(left, run)
+        else:   # this run's segment: from the radius now to the profile's at the run's end
+            r0, t0 = self.r_start[order], self.t_start[order]
+            span = np.minimum(left, run)
+            u = (now + span - t0) / np.maximum(t_end - t0, 1e-300)
+            target = r0 + (r_final - r0) * ramp_fraction(u, self.profile)
+            rate = np.maximum(target - r_now, 0.0) / r_now / span
         labels, g_rate, g_span = ramp_classes(rate, span)
         for g in range(len(g_rate)):
             name = f"pc_ramp{g}"
@@ -238,10 +264,11 @@ class LammpsSolve:
     """The static-solve hold's side of :class:`~pycrush.engine.lammps.LammpsEngine`: one growth
     ramp and one halt rule per instance (``self.ramp``, ``self.halt``, made in its __init__)."""
 
-    def start_growth(self, ids, radius_final, duration: float) -> None:
-        """Grow ``ids`` linearly from their radii now to ``radius_final`` within ``duration``
-        seconds of simulated time, every step, inside LAMMPS (masses unchanged)."""
-        self.ramp.start(ids, radius_final, duration)
+    def start_growth(self, ids, radius_final, duration: float, profile: str = "linear") -> None:
+        """Grow ``ids`` from their radii now to ``radius_final`` within ``duration`` seconds
+        of simulated time, every step, inside LAMMPS (masses unchanged), along ``profile``
+        (linear in time, or pycrush.mechanics.RAMP_PROFILES' others)."""
+        self.ramp.start(ids, radius_final, duration, profile)
 
     def stop_growth(self, ids=None) -> None:
         """End the ramps of ``ids`` (default: all); radii stay where they are."""

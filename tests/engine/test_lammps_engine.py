@@ -78,6 +78,25 @@ def test_a_read_is_shared_until_the_state_changes_and_cannot_be_changed_in_place
         assert s.particles().radius[0] == 0.00075
 
 
+@pytest.mark.parametrize("profile, at_half", [("linear", 0.5), ("ease_out", 0.75)])
+def test_a_growth_ramp_follows_its_profile_across_runs_and_ends_on_its_radius(profile, at_half):
+    """A lone sphere grows 10 % over 100 steps, in runs of 25: at each run's end its radius
+    is the profile's (each run is a linear segment inside LAMMPS, planned to the profile's
+    radius at its end); after the ramp, exactly the final radius, mass unchanged."""
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.create_particles([1], [[0, 0, 0]], radius=[0.001], mass=[1e-5])
+        dt = s.timestep
+        s.start_growth([1], [0.0011], 100 * dt, profile=profile)
+        s.run(25)
+        s.run(25)
+        assert s.particles().radius[0] == pytest.approx(0.001 + 0.0001 * at_half, rel=1e-9)
+        s.run(25)
+        s.run(40)
+        assert s.particles().radius[0] == 0.0011 and s.particles().mass[0] == 1e-5
+        assert not s.ramp.active
+
+
 def test_lost_atom_and_bad_command_raise_one_line_naming_the_template(tmp_path):
     (tmp_path / "bad.lmp").write_text("# a template with a typo on line 2\nfix_typo 1 2\n")
     with LammpsEngine(None) as s:

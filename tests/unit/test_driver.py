@@ -271,15 +271,17 @@ def test_ignored_sibling_contacts_are_the_same_parents_fragments():
     assert BreakageHook(_grain_cfg())._ignored(ends) is None        # "count": nothing ignored
 
 
-def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path):
+@pytest.mark.parametrize("profile", ["linear", "ease_out"])
+def test_static_solve_holds_the_walls_and_ends_static_with_true_masses(tmp_path, profile):
     """expansion = static_solve on the fake engine: the plates stop for the hold, the
     fragments grow in one ramp inside the engine, then relax until the halt rule or the cap
     (frictionless fragments squeezed between free plates slide apart, so here the cap: the
     LAMMPS scene of test_quasi_static_run shows the rule); masses scaled for the hold come
-    back bit for bit, total mass is conserved, and nothing is left growing."""
+    back bit for bit, total mass is conserved, and nothing is left growing - with either
+    growth profile."""
     trace, masses = Trace(), MassTrace()
     cfg = _grain_cfg(expansion="static_solve", hold_ramp_steps=200, hold_tolerance=0.05,
-                     hold_max_steps=1000)
+                     hold_max_steps=1000, hold_ramp_profile=profile)
     d = placed_driver(cfg, tmp_path, [[0, 0, R]], [R], stiffness=K, hooks=[trace, masses])
     d.run()
     ch = read_table(tmp_path / "results.h5", "checks")
