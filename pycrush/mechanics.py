@@ -137,15 +137,22 @@ def hertz_elastic_energy(force, r_star, youngs_modulus: float, poisson_ratio: fl
 
 
 #: Growth-ramp profiles of a hold: the fraction of the radius change reached at the fraction
-#: ``u`` of the ramp's time, and the profile's largest rate relative to the linear one.
+#: ``u`` of the ramp's time, the profile's largest rate relative to the linear one, and the
+#: inverse (the time fraction at which a fraction of the change is reached).
 #: ``ease_out`` grows fast while the fragments are loose and slows to rest as they press on
 #: their neighbours (a fast ramp's force overshoot comes from the end of its growth).
 RAMP_PROFILES = {
-    "linear": (lambda u: u, 1.0),
-    "ease_out": (lambda u: 1.0 - (1.0 - u) ** 2, 2.0),
+    "linear": (lambda u: u, 1.0, lambda y: y),
+    "ease_out": (lambda u: 1.0 - (1.0 - u) ** 2, 2.0, lambda y: 1.0 - np.sqrt(1.0 - y)),
 }
 
 
 def ramp_fraction(u, profile: str = "linear"):
     """Fraction of a ramp's radius change reached at the fraction ``u`` of its time."""
     return RAMP_PROFILES[profile][0](np.clip(u, 0.0, 1.0))
+
+
+def ramp_time_fraction(y, profile: str = "linear"):
+    """Fraction of a ramp's time at which the fraction ``y`` of its radius change is reached
+    (the inverse of :func:`ramp_fraction`)."""
+    return RAMP_PROFILES[profile][2](np.clip(y, 0.0, 1.0))

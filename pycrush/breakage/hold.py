@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..mechanics import RAMP_PROFILES, effective_modulus, ramp_fraction
+from ..mechanics import RAMP_PROFILES, effective_modulus, ramp_fraction, ramp_time_fraction
 from ..run.hooks import StageContext
 from .replacement import ramp_radius
 
@@ -190,13 +190,31 @@ class StaticHold:
         self.saved = {}
 
     # ------------------------------------------------------------------ the solve
-    def _chunk(self, ctx: StageContext, dt: float, check_steps: int, rate: float) -> int:
+    def _chunk(self, ctx: StageContext, dt: float, check_steps: int, batches: list[dict]) -> int:
         """Steps of the next run: the check interval, shorter while fragments grow so that
         no pair closes by more than a quarter of the neighbour skin within one run (growing
-        radii never trigger a neighbour rebuild; each run starts with one)."""
-        if rate <= 0.0:
+        radii never trigger a neighbour rebuild; each run starts with one). A linear ramp
+        grows at one rate; along another profile the bound follows the growth the profile
+        makes from now on (ease_out: short runs first, longer ones as it slows), so that it
+        needs as many runs as a linear ramp of the same length, not those of its peak rate."""
+        growing = [bt for bt in batches if bt["hold_t1"] > ctx.time]
+        if not growing:
             return check_steps
-        return max(1, min(check_steps, int(0.125 * self.hook.neighbor_skin / (rate * dt))))
+        bound = 0.125 * self.hook.neighbor_skin      # largest radius change in one run [m]
+        profile = self.b.hold_ramp_profile
+        if profile == "linear":
+            rate = max(bt["rate"] for bt in growing)
+            if rate <= 0.0:
+                return check_steps
+            return max(1, min(check_steps, int(bound / (rate * dt))))
+        steps = check_steps
+        for bt in growing:
+            span = bt["hold_t1"] - bt["hold_t0"]
+            u0 = (ctx.time - bt["hold_t0"]) / span
+            y1 = ramp_fraction(u0, profile) + bound / max(bt["dr"], 1e-300)
+            u1 = 1.0 if y1 >= 1.0 else float(ramp_time_fraction(y1, profile))
+            steps = min(steps, int((u1 - u0) * span / dt))
+        return max(1, steps)
 
     def solve(self, ctx: StageContext, batches: list[dict]) -> list[dict]:
         """Hold the walls and solve for the static state of ``batches`` (and of every batch
@@ -218,8 +236,7 @@ class StaticHold:
         growing_ids = np.concatenate([bt["ids"] for bt in in_hold])
         halting = False
         while True:
-            rate = max((bt["rate"] for bt in in_hold if bt["hold_t1"] > ctx.time), default=0.0)
-            want = self._chunk(ctx, dt, check_steps, rate)
+            want = self._chunk(ctx, dt, check_steps, in_hold)
             if halting:
                 want = min(want, b.hold_max_steps - relax_steps)
             ran = engine.run(want)
@@ -278,8 +295,9 @@ class StaticHold:
     def _start(self, ctx: StageContext, batch: dict, ramp: float) -> None:
         batch["hold_t0"], batch["hold_t1"] = ctx.time, ctx.time + ramp
         profile = self.b.hold_ramp_profile
-        # (the fastest growth along the profile bounds the runs: _chunk)
-        batch["rate"] = float(np.max(batch["r1"] - batch["r0"])) / ramp * RAMP_PROFILES[profile][1]
+        # the largest radius change and rate (linear) of the batch bound the runs: _chunk
+        batch["dr"] = float(np.max(batch["r1"] - batch["r0"]))
+        batch["rate"] = batch["dr"] / ramp * RAMP_PROFILES[profile][1]
         ctx.engine.start_growth(batch["ids"], batch["r1"], ramp, profile=profile)
 
     @staticmethod

@@ -639,3 +639,42 @@ def test_a_stop_file_ends_the_run_at_its_next_checkpoint_and_resume_ends_like_an
     state = json.loads((cut / "checkpoint.json").read_text())
     assert (state["snapshot"], state["part"]) == (1, 2) and not (cut / "STOP").exists()
     _resume_and_compare(cfg, cut, full, top)
+
+
+def test_a_holds_runs_keep_the_growth_within_the_skin_bound_with_as_many_runs_as_linear():
+    """The runs of a hold's ramp are cut so that no radius grows by more than an eighth of
+    the neighbour skin in one run (growing radii never trigger a neighbour rebuild). Along
+    ease_out (twice the linear rate at its start, none at its end) the cut follows the
+    profile: every run stays within the bound, and the ramp takes about as many runs as a
+    linear one (not the twice as many its peak rate alone would give)."""
+    from types import SimpleNamespace
+    from pycrush.breakage.hold import StaticHold
+    from pycrush.breakage.hook import BreakageHook
+    from pycrush.mechanics import ramp_fraction
+    dt, ramp_steps, check_steps = 1e-7, 1000, 10_000     # the interval never limits here
+
+    def runs_of_a_ramp(profile):
+        cfg = _grain_cfg(expansion="static_solve", hold_ramp_profile=profile)
+        hold = StaticHold(BreakageHook(cfg))
+        bound = 0.125 * hold.hook.neighbor_skin
+        dr = 40 * bound                                  # 40 runs' worth of growth
+        batch = {"ids": np.array([7]), "r0": np.array([1e-3]), "r1": np.array([1e-3 + dr])}
+        engine = SimpleNamespace(start_growth=lambda *a, **k: None)
+        hold._start(SimpleNamespace(time=0.0, engine=engine), batch, ramp_steps * dt)
+        ctx, runs, step = SimpleNamespace(time=0.0), 0, 0
+        while step < ramp_steps:
+            n = hold._chunk(ctx, dt, check_steps, [batch])
+            u0, u1 = step / ramp_steps, min(1.0, (step + n) / ramp_steps)
+            growth = dr * (ramp_fraction(u1, profile) - ramp_fraction(u0, profile))
+            assert growth <= bound * (1 + 1e-9)
+            step += n
+            runs += 1
+            ctx.time = step * dt
+        assert hold._chunk(ctx, dt, check_steps, [batch]) == check_steps   # grown
+        return runs
+
+    linear, ease_out = runs_of_a_ramp("linear"), runs_of_a_ramp("ease_out")
+    assert 40 <= linear <= 42                  # 40 runs' worth, whole steps a run
+    # within 10 % of linear's (whole steps cut each run a little short); runs cut at
+    # ease_out's peak rate, twice linear's, would be about 84
+    assert linear <= ease_out <= 1.1 * linear
