@@ -78,10 +78,15 @@ def variants_for(base: dict) -> dict:
         v["ramp_quarter"] = {"breakage": {"hold_ramp_steps": "x0.25"}}
         # the hold's masses of size alone, as before 2026-12-17 (no stiffness bound)
         v["stability_off"] = {"breakage": {"hold_stable_omega_dt": 0.0}}
-        # the ease_out growth profile at the default ramp and at half of it: does slowing
-        # the end of the growth remove the overshoot that made the linear half ramp break
-        # more (docs/convergence-static_solve.md)?
+        # the ease_out growth profile at the default ramp and at half of it (measured
+        # 2026-12-20: at 500 steps it crushes more than linear; docs/convergence-static_solve.md)
         v["ease_out"] = {"breakage": {"hold_ramp_profile": "ease_out"}}
+        # the half ramp where breakage is as intense as at the paper's scale (quartz's
+        # modulus in A_F: about 550 events on the small specimen, B_r 0.13, against 214 and
+        # 0.07 at the calibrated default); compare quartz_ramp_half with quartz
+        v["quartz"] = {"breakage": {"grain_youngs_modulus_gpa": 94.5}}
+        v["quartz_ramp_half"] = {"breakage": {"grain_youngs_modulus_gpa": 94.5,
+                                              "hold_ramp_steps": "x0.5"}}
         v["ease_out_ramp_half"] = {"breakage": {"hold_ramp_profile": "ease_out",
                                                 "hold_ramp_steps": "x0.5"}}
     # loading mass scaling at its largest allowed diameter (the smallest original grain: no

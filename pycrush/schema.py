@@ -262,8 +262,8 @@ class BreakageSection:
     hold_ramp_profile: str = _spec("linear", choices=("linear", "ease_out"),
                                    doc="static_solve: how the radius grows over the ramp: linear "
                                        "in time, or ease_out (fast first, slowing to rest at the "
-                                       "end: r0 + dr (1 - (1 - u)^2)); not yet measured as an "
-                                       "ensemble against linear (docs/breakage.md)")
+                                       "end: r0 + dr (1 - (1 - u)^2)); measured: it crushes more "
+                                       "than linear at 500 steps (docs/breakage.md)")
     hold_tolerance: float = _spec(0.01, lo=0.0, hi=1.0, lo_open=True,
                                   doc="static_solve: the hold ends when the mean |net force| of the "
                                       "fragments and the particles touching them is below this x "
