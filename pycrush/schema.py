@@ -256,7 +256,10 @@ class BreakageSection:
                                        "below which a relaxation ends")
     relax_max_s: float = _spec(4e-4, lo=0.0, lo_open=True,
                                doc="quasi_static: longest relaxation after one increment [s]")
-    hold_ramp_steps: int = _spec(1000, lo=10, hi=10_000_000,
+    # 500 since 2026-12-22: equivalent to 1,000 in events, B_r, alpha and p_y as ensembles
+    # (4 and 45 fragments, and at the paper scale's breakage intensity) with half the held
+    # steps (docs/convergence-static_solve.md, first section)
+    hold_ramp_steps: int = _spec(500, lo=10, hi=10_000_000,
                                  doc="static_solve: steps (at the original grains' step) over which "
                                      "new fragments grow from inscribed to final radius")
     hold_ramp_profile: str = _spec("linear", choices=("linear", "ease_out"),
