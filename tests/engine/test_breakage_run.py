@@ -2,7 +2,8 @@
 layer, confined by the side wall (radius 3 r) and crushed by the plates. All seven carry
 the same plate force when they reach their limit, so all break at the first check that
 sees it (perturbed: within a few um of plate travel); their fragments are confined, so the loading goes on crushing fragments
-(generations 1 and 2; d_limit = 1.12 mm stops generation 3). Measured: 136 events, the
+(generations 1 and 2; d_limit = 1.12 mm stops generation 3). Measured: 136 events on one
+x86_64 CPU and 40 on another (the cascade after the first batch is a trajectory), the
 kinetic energy after every ramp at most 0.04 of the energy fed in.
 
 Every assertion holds for any trajectory: conservation, bookkeeping and the first batch
@@ -90,9 +91,17 @@ def test_the_original_grains_break_at_their_limit(hex_run):
 
 
 def test_kinetic_energy_after_each_ramp_below_the_bound(hex_run):
-    ch = hex_run["checks"]
+    ch, cfg = hex_run["checks"], hex_run["cfg"]
     done = np.isfinite(ch["ke_after_ramp"])
-    assert done.sum() >= 3
+    # every batch whose ramp ended (seen at the next ramp update) a check interval before
+    # the end was evaluated, and only batches were (the first, all seven grains, is
+    # certain; how many follow depends on the trajectory: 136 events on one x86_64 CPU, 40
+    # on another)
+    b = cfg.breakage
+    due = (ch["broken"] > 0) & (ch["check_time"] + b.ramp_duration_s + b.ramp_update_interval_s
+                                + b.check_interval_s <= hex_run["comp"]["time"][-1])
+    assert due[np.flatnonzero(ch["broken"] > 0)[0]]
+    assert np.all(done[due]) and np.all(ch["broken"][done] > 0)
     # stated bound 1 (ramp_energy_factor); measured at most 0.04 here: a 25x margin
     assert np.all(ch["ke_after_ramp"][done] <= 0.5 * ch["ke_bound"][done])
     assert not hex_run["driver"].warnings
