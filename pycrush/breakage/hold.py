@@ -352,7 +352,7 @@ class IncrementalHold:
         if dt < ctx.dt:
             engine.set_timestep(dt)
         chunk = max(1, math.ceil(b.ramp_update_interval_s / dt))
-        batches = list(hook.growing)
+        batches = list(hook.batches.growing)
         ids = np.concatenate([batch["ids"] for batch in batches])
         t0, ratios, relax = ctx.time, [], 0.0
         for k in range(1, b.expansion_increments + 1):
@@ -371,8 +371,7 @@ class IncrementalHold:
             batch["check"]["unbalanced_ratio"] = max(ratios)
             batch["check"]["hold_time"] = ctx.time - t0
         engine.set_per_atom(ids, growing=np.zeros(len(ids), np.int64))
-        hook.ended += batches
-        hook.growing = []
+        hook.batches.all_grown(batches)
         hook._floor = None
         for w, v in held.items():
             engine.set_wall_velocity(w, v)

@@ -1,6 +1,7 @@
 """The breakage hook: between chunks of a loading stage it (1) ramps up the radii of growing
-fragments, (2) every check interval evaluates the criterion and replaces broken particles,
-and (3) keeps the event and check logs and books the growth work.
+fragments (:mod:`.batches`), (2) every check interval evaluates the criterion, replaces
+broken particles and, by default, holds the walls while they grow (:mod:`.hold`), and (3)
+keeps the event and check logs; loading mass scaling is :mod:`.loading_masses`.
 
 It sees a :class:`pycrush.run.hooks.StageContext` (engine, container, clock, loading power,
 energy book) and nothing of the protocol, so every protocol shares it unchanged.
@@ -23,8 +24,10 @@ from ..mechanics import effective_modulus
 from ..run.hooks import Hook, StageContext
 from ..state import contact_ends
 from .criterion import CRITERIA, worst_per_particle
-from .hold import IncrementalHold, StaticHold, contact_stiffness, hold_masses, stable_masses
-from .replacement import clear_of_neighbours, contract_fragments, plan_replacement, ramp_radius
+from .batches import GrowingBatches
+from .hold import IncrementalHold, StaticHold
+from .loading_masses import LoadingMasses
+from .replacement import clear_of_neighbours, contract_fragments, plan_replacement
 from .strength import particle_strengths
 
 EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
@@ -75,21 +78,15 @@ class BreakageHook(Hook):
         self.density = cfg.simulation_density
         self.events: list[dict] = []
         self.checks: list[dict] = []
-        self.growing: list[dict] = []     # batches: ids, r0, r1, start time, check row
-        self.ended: list[dict] = []       # batches whose ramp ended since the last check
+        self.batches = GrowingBatches(b)  # new fragments, growing or just grown
         self.next_check = 0.0             # simulated time of the next check [s]
-        self.next_update = 0.0            # simulated time of the next ramp update [s]
         self.next_id = 1
         self.mass_min = self.mass_total0 = self.radius_min0 = 0.0
         self._floor: float | None = None  # the criterion's force floor, until particles change
         self.hold = StaticHold(self)
         self._in_hold = False
         self.neighbor_skin = cfg.numerics.neighbor_skin_fraction * cfg.specimen.d_min
-        # mass scaling diameter while loading [m]; 0: none
-        self.d_scale = cfg.numerics.mass_scaling_fraction * cfg.specimen.d_min
-        # with mass scaling the loading masses are the solver's too: they follow the contacts'
-        # stiffness as the hold's do ([numerics].loading_stable_omega_dt; 0: size alone)
-        self.loading_omega_dt = cfg.numerics.loading_stable_omega_dt if self.d_scale > 0 else 0.0
+        self.loading = LoadingMasses(cfg, self.hold)
 
     # ------------------------------------------------------------- strength
     def strengths(self, diameter: np.ndarray) -> np.ndarray:
@@ -101,7 +98,7 @@ class BreakageHook(Hook):
     def begin(self, ctx: StageContext) -> None:
         """A loading stage starts: every particle gets its strength; nothing grows yet."""
         engine = ctx.engine
-        self.growing, self.ended = [], []
+        self.batches = GrowingBatches(self.b)
         self.next_check = ctx.time + self.b.check_interval_s
         self._floor = None
         p = engine.particles()
@@ -114,39 +111,16 @@ class BreakageHook(Hook):
     def steps_wanted(self, ctx: StageContext) -> int:
         """Steps until the next check, or the next ramp update while fragments grow (both in
         simulated time, so the time step does not change what a check interval means)."""
-        due = [self.next_check] + ([self.next_update] if self.growing else [])
+        due = [self.next_check] + ([self.batches.next_update] if self.growing else [])
         return max(1, math.ceil((min(due) - ctx.time) / ctx.dt - 1e-9))
 
-    def loading_mass(self, mass: np.ndarray) -> np.ndarray:
-        """Inertial masses of new fragments while loading: with [numerics].
-        mass_scaling_fraction = d_s / d_min, a fragment of mass diameter d < d_s gets the density
-        rho (d_s / d)^2, which makes its Rayleigh step that of a sphere of d_s; its physical
-        mass is kept per atom (true_mass) for everything but the integration."""
-        if self.d_scale <= 0:
-            return mass
-        return hold_masses(mass, self.density, 0.5 * self.d_scale)
+    @property
+    def growing(self) -> list[dict]:
+        return self.batches.growing
 
-    def _stabilize_loading(self, ctx: StageContext) -> int:
-        """With loading mass scaling: every particle's inertial mass is set to the larger of
-        its size rule (loading_mass) and the mass that keeps its stiffest mode, with its
-        contacts as they are now, at omega dt <= [numerics].loading_stable_omega_dt at the
-        loading step (:func:`stable_masses`); momentum kept. The masses follow the contacts
-        both ways: a bound that only raised them ratcheted them up to 14x the physical mass
-        (median) by the end of a small-study run and moved its breakage (2026-12-17).
-        Returns how many particles are above their size rule now."""
-        engine = ctx.engine
-        p = engine.particles()
-        order = np.argsort(p.id)
-        ids, radius, mass = p.id[order], p.radius[order], p.mass[order]
-        physical, velocity = p.physical_mass[order], p.velocity[order]
-        size = self.loading_mass(physical)
-        k = contact_stiffness(ids, radius, engine.contacts(), self.hold.youngs_star)
-        target = stable_masses(size, k, ctx.dt, self.hold.rot_factor, self.loading_omega_dt)
-        change = np.abs(target - mass) > 1e-12 * mass
-        if change.any():
-            engine.set_per_atom(ids[change], mass=target[change], true_mass=physical[change],
-                                velocity=velocity[change] * (mass[change] / target[change])[:, None])
-        return int(np.count_nonzero(target > size * (1.0 + 1e-12)))
+    def loading_mass(self, mass: np.ndarray) -> np.ndarray:
+        """Inertial masses of new fragments while loading (:class:`LoadingMasses`)."""
+        return self.loading.of_size(mass)
 
     def _mass_radius(self, mass: float) -> float:
         return float((3 * mass / (4 * np.pi * self.density)) ** (1 / 3))
@@ -161,13 +135,13 @@ class BreakageHook(Hook):
         if not self.b.adaptive_timestep:
             return self.radius_min0
         # (with mass scaling no particle is below the scaling diameter's step)
-        return max(self._mass_radius(self.mass_min), 0.5 * self.d_scale)
+        return max(self._mass_radius(self.mass_min), 0.5 * self.loading.d_scale)
 
     def after_chunk(self, ctx: StageContext, steps: int) -> None:
         now = ctx.time + 1e-9 * ctx.dt        # (a time reached to round-off counts)
-        if self.growing and now >= self.next_update:
+        if self.growing and now >= self.batches.next_update:
             self._update_ramps(ctx)
-            self.next_update = ctx.time + self.b.ramp_update_interval_s
+            self.batches.next_update = ctx.time + self.b.ramp_update_interval_s
         if now >= self.next_check:
             self.next_check = ctx.time + self.b.check_interval_s
             # (not "+= self._check(ctx)": a hold inside the check adds its own events to the
@@ -175,82 +149,12 @@ class BreakageHook(Hook):
             row = len(self.checks)
             found = self._check(ctx)
             ctx.counters["events"] += found
-            if self.loading_omega_dt > 0 and row < len(self.checks):
-                self.checks[row]["loading_stiffened"] = self._stabilize_loading(ctx)
+            if self.loading.omega_dt > 0 and row < len(self.checks):
+                self.checks[row]["loading_stiffened"] = self.loading.stabilize(ctx)
 
-    # ------------------------------------------------------------- ramps
     def _update_ramps(self, ctx: StageContext) -> None:
-        still, ids, radii, finished = [], [], [], []
-        for batch in self.growing:
-            age = ctx.time - batch["start"]
-            r = ramp_radius(batch["r0"], batch["r1"], age, self.b.ramp_duration_s)
-            done = age >= self.b.ramp_duration_s * (1 - 1e-9)
-            ids.append(batch["ids"])
-            radii.append(r)
-            batch["r_set"] = r
-            (self.ended if done else still).append(batch)
-            if done:
-                finished.append(batch["ids"])
-                self._floor = None     # the batch may break from now on
-        # one call for every growing batch (one per batch cost 16 % of a breaking run)
-        if ids:
-            ctx.engine.set_per_atom(np.concatenate(ids), radius=np.concatenate(radii))
-        if finished:
-            done_ids = np.concatenate(finished)
-            ctx.engine.set_per_atom(done_ids, growing=np.zeros(len(done_ids), np.int64))
-        self.growing = still
-
-    def _growth_increment(self, ends) -> np.ndarray:
-        """This rank's growth work per batch since the last check [J] (growing, then ended).
-
-        For every fragment: the radius gained since the last check times the sum of its normal
-        contact forces now. Forces rise as a fragment grows, so the end-of-interval force
-        over-estimates the work: a conservative energy budget. Only ends of particles this rank
-        owns count, so the sum over ranks counts every contact end once."""
-        batches = self.growing + self.ended
-        if not batches:
-            return np.zeros(0)
-        mine = ends.owned
-        ids, force = ends.pid[mine], ends.force[mine]
-        dr = []
-        for batch in batches:
-            r_set = batch.get("r_set", batch["r0"])
-            dr.append(r_set - batch.get("r_done", batch["r0"]))
-            batch["r_done"] = r_set
-        # every batch at once (a fragment is in one batch only): one sort, one search
-        frag = np.concatenate([b["ids"] for b in batches])
-        owner = np.repeat(np.arange(len(batches)), [len(b["ids"]) for b in batches])
-        order = np.argsort(frag)
-        k = np.clip(np.searchsorted(frag[order], ids), 0, len(order) - 1)
-        hit = frag[order][k] == ids
-        f_sum = np.bincount(order[k[hit]], weights=force[hit], minlength=len(frag))
-        return np.bincount(owner, weights=np.concatenate(dr) * f_sum, minlength=len(batches))
-
-    def _book_growth(self, ctx: StageContext, work: np.ndarray) -> None:
-        for batch, w in zip(self.growing + self.ended, work):
-            batch["work"] = batch.get("work", 0.0) + float(w)
-        ctx.energy.growth_work += float(np.sum(work))
-
-    def _evaluate_ended_ramps(self, ctx: StageContext) -> None:
-        """Kinetic energy after each ramp that ended since the last check, against the energy
-        fed in during that ramp: the walls' work over the ramp and the growth work."""
-        if not self.ended:
-            return
-        ke = ctx.engine.kinetic_energy()
-        wall_work = ctx.loading_power() * self.b.ramp_duration_s
-        for batch in self.ended:
-            # the specimen's kinetic energy is global: compare it with everything fed in during
-            # this ramp, by the walls and by every batch growing meanwhile
-            growth = ctx.energy.growth_work - batch.get("growth_before", 0.0)
-            bound = self.b.ramp_energy_factor * (wall_work + growth)
-            batch["check"]["ke_after_ramp"] = ke
-            batch["check"]["ke_bound"] = bound
-            if ke > bound:
-                ctx.warn(f"step {ctx.step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
-                         f"above {self.b.ramp_energy_factor:g} x the energy fed in during the ramp "
-                         f"(wall work {wall_work:.3g} J + growth work {growth:.3g} J): the ramp "
-                         f"may be too short ([breakage].ramp_duration_s = {self.b.ramp_duration_s:g})")
-        self.ended = []
+        if self.batches.update_ramps(ctx):
+            self._floor = None     # a batch that finished may break from now on
 
     # ------------------------------------------------------------- check
     def _ends(self, ctx: StageContext):
@@ -276,10 +180,10 @@ class BreakageHook(Hook):
         br = a.breaking
         local = (a.id[br], a.ratio[br], a.force[br], a.force_limit[br], a.other[br])
         ratio_max = float(a.ratio[a.eligible].max()) if a.eligible.any() else 0.0
-        work = self._growth_increment(ends)
+        work = self.batches.growth_increment(ends)
         parts = ctx.engine.allgather((local, ratio_max, work))
         ratio_max = max(p[1] for p in parts)
-        self._book_growth(ctx, np.sum([p[2] for p in parts], axis=0))
+        self.batches.book(ctx, np.sum([p[2] for p in parts], axis=0))
         ids, ratio, force, flim, other = (np.concatenate([p[0][k] for p in parts]) for k in range(5))
         if len(ids) == 0:
             return ids, ratio, force, flim, other, ratio_max
@@ -293,7 +197,7 @@ class BreakageHook(Hook):
         check ends there (returns max F / floor >= the largest F / F_lim; None: full check)."""
         # (during a static-solve hold the growing fragments are not eligible, and their contact
         # forces only raise the maximum: the screen stays a valid bound)
-        busy = (self.growing and not self._in_hold) or self.ended
+        busy = (self.growing and not self._in_hold) or self.batches.ended
         if not self.b.prescreen or busy or self.b.verify_decisions:
             return None
         if self._floor is None:
@@ -327,7 +231,7 @@ class BreakageHook(Hook):
         row = dict(self._blank_check(ctx), broken=len(ids), ratio_max=ratio_max,
                    in_hold=int(self._in_hold))
         self.checks.append(row)
-        self._evaluate_ended_ramps(ctx)
+        self.batches.evaluate_ended(ctx)
         if len(ids) == 0:
             return None
         return row, (ids, ratio, force, flim, other)
@@ -348,16 +252,15 @@ class BreakageHook(Hook):
                 batches = self.hold.solve(ctx, list(self.growing))
             finally:
                 self._in_hold = False
-            self.ended += batches
-            self.growing = []
+            self.batches.all_grown(batches)
             self._floor = None
         return n
 
     def book_growth_now(self, ctx: StageContext) -> None:
         """Book the growth work of every batch up to now (a hold ends; checks screened out
         during it booked none)."""
-        self._book_growth(ctx, np.sum(ctx.engine.allgather(self._growth_increment(self._ends(ctx))),
-                                      axis=0))
+        self.batches.book(ctx, np.sum(ctx.engine.allgather(
+            self.batches.growth_increment(self._ends(ctx))), axis=0))
 
     def check_in_hold(self, ctx: StageContext) -> list[dict]:
         """A breakage check during a static-solve hold (every particle that is not part of
@@ -392,19 +295,18 @@ class BreakageHook(Hook):
         row["contraction_min"] = float(k.min())
         engine.delete_particles(parents.id)
         engine.create_particles(plan.ids, plan.position, plan.radius_start,
-                                self.loading_mass(plan.mass),
+                                self.loading.of_size(plan.mass),
                                 velocity=plan.velocity, generation=plan.generation,
                                 parent=plan.parent_of, strength=self.strengths(2 * plan.radius_final),
                                 growing=np.ones(len(plan.ids), np.int64),
-                                true_mass=plan.mass if self.d_scale > 0 else np.zeros(len(plan.ids)))
+                                true_mass=plan.mass if self.loading.d_scale > 0
+                                else np.zeros(len(plan.ids)))
         engine.set_per_atom(plan.ids, omega=plan.omega)
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
         self._floor = None
         batch = dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
                      start=ctx.time, check=row, work=0.0, growth_before=ctx.energy.growth_work)
-        if not self.growing:
-            self.next_update = ctx.time + self.b.ramp_update_interval_s
-        self.growing.append(batch)
+        self.batches.add(batch, ctx.time)
         m = self.fragments.count
         for k, pid in enumerate(parents.id):
             self.events.append(dict(
@@ -421,27 +323,14 @@ class BreakageHook(Hook):
         """Everything needed to continue exactly as an uninterrupted run (JSON-ready)."""
         return dict(rng=self.rng.bit_generator.state, next_id=self.next_id, mass_min=self.mass_min,
                     mass_total0=self.mass_total0, radius_min0=self.radius_min0,
-                    next_check=self.next_check, next_update=self.next_update,
-                    events=_columns(self.events), checks=_columns(self.checks), growing=[self._batch_state(b) for b in self.growing],
-                    ended=[self._batch_state(b) for b in self.ended])
-
-    def _batch_state(self, b: dict) -> dict:
-        return dict(ids=b["ids"].tolist(), r0=b["r0"].tolist(), r1=b["r1"].tolist(),
-                    r_set=np.asarray(b.get("r_set", b["r0"])).tolist(),
-                    r_done=np.asarray(b.get("r_done", b["r0"])).tolist(), work=b.get("work", 0.0),
-                    growth_before=b.get("growth_before", 0.0),
-                    start=b["start"], check=self.checks.index(b["check"]))
-
-    def _batch_from_state(self, b: dict) -> dict:
-        return dict(ids=np.array(b["ids"], np.int64), r0=np.array(b["r0"]), r1=np.array(b["r1"]),
-                    r_set=np.array(b["r_set"]), r_done=np.array(b["r_done"]), work=b["work"],
-                    growth_before=b["growth_before"], start=b["start"], check=self.checks[b["check"]])
+                    next_check=self.next_check, events=_columns(self.events),
+                    checks=_columns(self.checks), **self.batches.get_state(self.checks))
 
     def set_state(self, st: dict) -> None:
         self.rng.bit_generator.state = st["rng"]
         self.next_id, self.mass_min = st["next_id"], st["mass_min"]
         self.mass_total0, self.radius_min0 = st["mass_total0"], st["radius_min0"]
-        self.next_check, self.next_update = st["next_check"], st["next_update"]
+        self.next_check = st["next_check"]
         self.events, self.checks = _rows(st["events"]), _rows(st["checks"])
         for row in self.checks:
             # counters a checkpoint of an older pycrush has not got: nothing of the kind
@@ -449,8 +338,7 @@ class BreakageHook(Hook):
             for key in ("stiffened", "loading_stiffened"):
                 row.setdefault(key, 0)
             row.setdefault("contraction_min", np.nan)   # not recorded then
-        self.growing = [self._batch_from_state(b) for b in st["growing"]]
-        self.ended = [self._batch_from_state(b) for b in st["ended"]]
+        self.batches.set_state(st, self.checks)
         self._floor = None
 
     # ------------------------------------------------------------- output

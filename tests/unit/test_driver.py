@@ -505,7 +505,7 @@ def test_growth_work_per_batch_is_radius_gained_times_contact_force():
     gained times the sum of the normal forces on that fragment's contact ends (this rank's
     ends only); computed for all batches at once, checked against the per-fragment sum."""
     from types import SimpleNamespace
-    from pycrush.breakage.hook import BreakageHook
+    from pycrush.breakage.batches import GrowingBatches
     rng = np.random.default_rng(5)
     batches = []
     for n, first in enumerate((10, 20, 40)):
@@ -519,11 +519,12 @@ def test_growth_work_per_batch_is_radius_gained_times_contact_force():
         dr = b["r_set"] - b["r_done"]
         f = [ends.force[ends.owned & (ends.pid == i)].sum() for i in b["ids"]]
         expected.append(float(np.dot(dr, f)))
-    hook = SimpleNamespace(growing=batches[:2], ended=batches[2:])
-    work = BreakageHook._growth_increment(hook, ends)
+    book = GrowingBatches(SimpleNamespace())
+    book.growing, book.ended = batches[:2], batches[2:]
+    work = book.growth_increment(ends)
     assert work == pytest.approx(expected, rel=1e-12) and min(expected) > 0
     assert all(np.array_equal(b["r_done"], b["r_set"]) for b in batches)   # booked once
-    assert np.all(BreakageHook._growth_increment(hook, ends) == 0)
+    assert np.all(book.growth_increment(ends) == 0)
 
 
 def test_a_quiet_run_still_says_how_far_it_is_in_progress_json(tmp_path):
