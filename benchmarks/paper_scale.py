@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/paper_scale.py [--configurations 4 9 21 45] [--ranks 1 2]
                                                [--strain 0.25] [--minutes M] [--jobs 1]
                                                [--set SECTION.KEY=VALUE] [--out DIR] [--doc NAME]
+    .venv/bin/python benchmarks/paper_scale.py --measure RUN_DIR... [--doc NAME]
 
 From one prepared specimen of ``inputs/self_organization.toml`` (845 grains, D 60 x H 15 mm,
 the paper's table), one compression per fragment configuration and rank count at the default
@@ -20,6 +21,12 @@ the table still says how far it got and at what time step). ``--jobs 2`` runs tw
 compressions at once (one per core, as a study with ``--jobs 2`` does; the table says so,
 since two runs share the memory bus). ``--set numerics.mass_scaling_fraction=1`` measures a
 speed knob (every run of the invocation gets it; the table header says so).
+
+``--measure RUN_DIR...`` measures finished run folders instead (the runs of ``pycrush study
+inputs/self_organization.toml``, whose wall times are those of the study). Every row also
+splits the loading's atom-steps (particles x steps) into held and moving, and gives the
+moving ones' cost at the run's throughput: the wall time the run would take if its holds
+were free, a floor no faster hold can go below.
 
 With --doc NAME it writes docs/paper-scale-<NAME>.md (the table, date, machine) and
 docs/paper-scale-<NAME>.png; docs/paper-scale.md explains them. Finished runs are kept in --out
@@ -88,16 +95,36 @@ def measure(out: Path, wall: float, finished: bool = True) -> dict:
     held = float(ch["hold_steps"].sum())
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     comp = summary["stages"].get("compress", {}) if finished else {}
+    atoms_held, atoms_moving = atom_steps(read_table(h5, "record"), ch)
+    throughput = comp.get("atom_steps_per_s", np.nan)
     return dict(wall=wall if finished else float(c["wall_time"][-1] - c["wall_time"][0]),
                 finished=finished, events=int(c["events"][-1]), particles=int(c["particles"][-1]),
                 strain_reached=float(c["strain"][-1]), steps=steps, held=held, moving=steps - held,
                 holds=int(hold.sum()), capped=int(np.sum(ch["hold_end"][hold] == 2)),
                 on_tolerance=float(np.mean(ch["hold_end"][hold] == 1)) if hold.any() else np.nan,
-                atom_steps_per_s=comp.get("atom_steps_per_s", np.nan),
+                atom_steps_per_s=throughput, atom_steps_held=atoms_held,
+                atom_steps_moving=atoms_moving,
+                # what the plate travel alone costs at this throughput: the run's wall time if
+                # its holds were free (a floor no hold can lower)
+                moving_floor_min=atoms_moving / throughput / 60.0,
                 outside_lammps=(1.0 - comp["lammps_run_time_since_start"] / comp["wall_time"])
                 if comp else np.nan,
                 strain=c["strain"].tolist(), n=c["particles"].tolist(), dt=c["timestep"].tolist(),
                 wall_at=(c["wall_time"] - c["wall_time"][0]).tolist(), folder_mb=size / 1e6)
+
+
+def atom_steps(record: dict, checks: dict, every: int = 100) -> tuple[float, float]:
+    """Particle-steps of the loading with the plates held and moving: the particle count of
+    the dense record interpolated to every ``every``-th step, a step held when it lies in a
+    hold (a check's ``hold_steps`` from its ``check_step``)."""
+    s, n = record["step"].astype(float), record["particles"].astype(float)
+    steps = np.arange(s[0], s[-1], float(every))
+    count = np.interp(steps, s, n)
+    held = np.zeros(len(steps), bool)
+    for start, length in zip(checks["check_step"], checks["hold_steps"]):
+        if length > 0:
+            held[(steps >= start) & (steps < start + length)] = True
+    return float(count[held].sum() * every), float(count[~held].sum() * every)
 
 
 def parse_settings(items: list[str]) -> dict:
@@ -144,7 +171,12 @@ def main(argv=None) -> int:
                         "the runs and the table say so")
     p.add_argument("--out", default=None)
     p.add_argument("--doc", metavar="NAME", help="write docs/paper-scale-<NAME>.md and .png")
+    p.add_argument("--measure", nargs="+", metavar="RUN_DIR",
+                   help="measure finished run folders (a study's configuration-C/seed-S runs) "
+                        "instead of running; wall times from their summaries")
     args = p.parse_args(argv)
+    if args.measure:
+        return measure_folders([Path(d) for d in args.measure], args)
     if args.strain is not None and not 0.0 < args.strain <= 0.5:
         p.error(f"--strain: {args.strain} is outside (0, 0.5]")
     import tomli_w
@@ -184,34 +216,61 @@ def main(argv=None) -> int:
     return 0
 
 
+def measure_folders(folders: list[Path], args) -> int:
+    """The table for runs made elsewhere (``pycrush study``): one row per folder, keyed by
+    its configuration and seed; nothing is run."""
+    import tomllib
+    rows = {}
+    for d in folders:
+        cfg = tomllib.loads((d / "config.toml").read_text())
+        c, seed = cfg["breakage"]["configuration"], cfg["breakage"].get("seed", 1)
+        comp = json.loads((d / "summary.json").read_text())["stages"]["compress"]
+        key = (c, f"1, seed {seed}")
+        rows[key if key not in rows else (c, f"1, {d.name}")] = measure(d, comp["wall_time"])
+    args.source = ", ".join(str(d) for d in folders)
+    text = render(rows, args)
+    print(text)
+    if args.doc:
+        (HERE / f"docs/paper-scale-{args.doc}.md").write_text(text)
+        plot(rows, HERE / f"docs/paper-scale-{args.doc}.png")
+    return 0
+
+
 def render(rows: dict, args) -> str:
     machine = f"{platform.machine()}, {os.cpu_count()} cores"
     how = ("to the file's displacement" if args.strain is None
            else f"to {100 * args.strain:g} % strain (nominal height)")
     lines = ["# The paper's specimen at the default: cost per configuration", "",
              f"`benchmarks/paper_scale.py` on {datetime.date.today()}, {machine}; compressed {how}; "
-             f"one run per configuration and rank count (breakage seed 1: costs, not an "
-             f"ensemble); {args.jobs} compression(s) at a time"
+             + (f"runs of a study, measured from their folders ({getattr(args, 'source')})"
+                if getattr(args, "source", None) else
+                f"one run per configuration and rank count (breakage seed 1: costs, not an "
+                f"ensemble); {args.jobs} compression(s) at a time")
              + (f"; changed from the default: {', '.join(args.set)}" if args.set else "") + ".", "",
              "| fragments | ranks | strain reached | wall [min] | events | particles | steps held "
              "| steps moving | holds (capped) | holds on tolerance | atom-steps/s | outside LAMMPS "
-             "| run folder [MB] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| run folder [MB] | held share of atom-steps | wall if holds were free [min] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (c, ranks), r in rows.items():
         stopped = "" if r.get("finished", True) else " (stopped)"
         lines.append(f"| {c} | {ranks} | {100 * r['strain_reached']:.1f} %{stopped} | {r['wall'] / 60:.1f} | "
                      f"{r['events']} | {r['particles']} | {r['held']:.3g} | {r['moving']:.3g} | "
                      f"{r['holds']} ({r['capped']}) | {100 * r['on_tolerance']:.0f} % | "
                      f"{r['atom_steps_per_s']:.3g} | {100 * r['outside_lammps']:.0f} % | "
-                     f"{r['folder_mb']:.0f} |")
+                     f"{r['folder_mb']:.0f} | {_held_share(r)} | {r.get('moving_floor_min', np.nan):.1f} |")
     for c in dict.fromkeys(c for c, _ in rows):
         one = rows.get((c, 1))
-        for ranks in sorted({r for cc, r in rows if cc == c and r > 1}):
+        for ranks in sorted({r for cc, r in rows if cc == c and isinstance(r, int) and r > 1}):
             if one is not None:
                 lines.append(f"\n{c} fragments, {ranks} ranks against 1: wall {one['wall'] / rows[(c, ranks)]['wall']:.2f}x"
                              f" faster (events {rows[(c, ranks)]['events']} vs {one['events']}: the "
                              f"trajectories differ, a decomposition changes round-off).")
     return "\n".join(lines) + "\n"
+
+
+def _held_share(r: dict) -> str:
+    held, moving = r.get("atom_steps_held", np.nan), r.get("atom_steps_moving", np.nan)
+    return f"{100 * held / (held + moving):.0f} %"
 
 
 def plot(rows: dict, path: Path) -> None:
