@@ -208,12 +208,7 @@ def main(argv=None) -> int:
     cases = [(c, r) for c in args.configurations for r in args.ranks]
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         rows = dict(pool.map(one, cases))
-    text = render(rows, args)
-    print(text)
-    if args.doc:
-        (HERE / f"docs/paper-scale-{args.doc}.md").write_text(text)
-        plot(rows, HERE / f"docs/paper-scale-{args.doc}.png")
-    return 0
+    return publish(rows, args)
 
 
 def measure_folders(folders: list[Path], args) -> int:
@@ -228,6 +223,10 @@ def measure_folders(folders: list[Path], args) -> int:
         key = (c, f"1, seed {seed}")
         rows[key if key not in rows else (c, f"1, {d.name}")] = measure(d, comp["wall_time"])
     args.source = ", ".join(str(d) for d in folders)
+    return publish(rows, args)
+
+
+def publish(rows: dict, args) -> int:
     text = render(rows, args)
     print(text)
     if args.doc:
