@@ -278,7 +278,8 @@ def plot(rows: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     fig, (a, b, w) = plt.subplots(1, 3, figsize=(12, 3.5))
     for (c, ranks), r in rows.items():
-        label = f"{c} fragments, {ranks} rank{'s' if ranks > 1 else ''}"
+        label = (f"{c} fragments, {ranks} rank{'s' if ranks > 1 else ''}" if isinstance(ranks, int)
+                 else f"{c} fragments, {ranks.partition(', ')[2]}")
         a.plot(r["strain"], r["n"], marker="o", label=label)
         b.plot(r["strain"], r["dt"], marker="o")
         w.plot(r["strain"], np.array(r["wall_at"]) / 60, marker="o")
