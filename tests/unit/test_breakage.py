@@ -106,6 +106,28 @@ def test_worst_per_particle():
     assert list(rows) == [1, 4, 2]
 
 
+def _worst_by_sort(pid, ratio):
+    order = np.lexsort((ratio, pid))
+    return order[np.r_[pid[order][1:] != pid[order][:-1], True]]
+
+
+@pytest.mark.parametrize("ids", ["dense", "sparse"])
+def test_worst_per_particle_is_the_sort_by_id_and_ratio(ids):
+    """The id-indexed maxima pick the rows the sort picks: the largest ratio, the last row
+    of equal ones (ratios rounded to make ties common), with ids spread thinly (the sort's
+    path) and with a NaN ratio (sorted last, so it is that particle's row)."""
+    rng = np.random.default_rng(5)
+    n = 20000
+    pid = rng.integers(1, 3000, n) * (1 if ids == "dense" else 10**9)
+    for ratio in (rng.random(n), np.round(rng.random(n), 1), np.zeros(n)):
+        assert np.array_equal(worst_per_particle(pid, ratio), _worst_by_sort(pid, ratio))
+    ratio = rng.random(n)
+    ratio[7] = np.nan
+    rows = worst_per_particle(pid, ratio)
+    assert np.array_equal(rows, _worst_by_sort(pid, ratio)) and 7 in rows
+    assert len(worst_per_particle(np.zeros(0, np.int64), np.zeros(0))) == 0
+
+
 def test_weibull_option_reproduces_its_distribution():
     rng = np.random.default_rng(11)
     d = np.full(20000, 3e-3)
