@@ -117,7 +117,8 @@ def stiffen(engine, youngs_star: float, rot_factor: float, dt: float,
     if not len(c):
         return none
     ids = np.unique(np.concatenate([c.id1, c.id2[c.id2 > 0]]))
-    p = engine.particles(ids)
+    everyone = engine.particles()          # (the read the contacts were made from)
+    p = everyone.take(everyone.rows(ids))
     k = contact_stiffness(p.id, p.radius, c, youngs_star)
     m = stable_masses(p.mass, k, dt, rot_factor, omega_dt)
     change = m > p.mass * (1.0 + 1e-12)
@@ -169,11 +170,15 @@ class StaticHold:
         engine.set_per_atom(p.id[change], mass=scaled[change], true_mass=physical[change])
         self.scaled_total += int(change.sum())
 
+    @property
+    def _stabilizing(self) -> bool:
+        return self.b.hold_mass_scaling and self.omega_dt > 0.0
+
     def _stabilize(self, ctx: StageContext, dt: float) -> None:
         """Raise the mass of every particle whose contacts, as they are now, make it unstable
         at the hold's step (:func:`stable_masses`); momentum is kept (the velocity falls in
         proportion), so no energy is added. Masses only rise within a hold."""
-        if not self.b.hold_mass_scaling or self.omega_dt <= 0.0:
+        if not self._stabilizing:
             return
         ids, before = stiffen(ctx.engine, self.youngs_star, self.rot_factor, dt, self.omega_dt)
         for i, m0 in zip(ids, before):
@@ -243,9 +248,15 @@ class StaticHold:
             steps += ran
             if halting:
                 relax_steps += ran
-            self._stabilize(ctx, dt)
+            # one read of the contacts per run, shared by the breakage check (its pre-screen
+            # included) and the masses; the check decides before masses change (they change
+            # no force) and the masses are raised before any replacement, as always
             self._update_radii(ctx, in_hold)
-            new = hook.check_in_hold(ctx)
+            if self._stabilizing:
+                engine.contacts()
+            found = hook.assess_in_hold(ctx)
+            self._stabilize(ctx, dt)
+            new = hook.replace_in_hold(ctx, found)
             if new:
                 for batch in new:
                     self._scale(ctx, batch["ids"])

@@ -262,10 +262,16 @@ class BreakageHook(Hook):
         self.batches.book(ctx, np.sum(ctx.engine.allgather(
             self.batches.growth_increment(self._ends(ctx))), axis=0))
 
-    def check_in_hold(self, ctx: StageContext) -> list[dict]:
+    def assess_in_hold(self, ctx: StageContext):
         """A breakage check during a static-solve hold (every particle that is not part of
-        the hold may break); returns the new batches, whose fragments join the hold."""
-        found = self._assess(ctx)
+        the hold may break): what breaks, for :meth:`replace_in_hold` (None: nothing).
+        The two are apart so that the hold can raise masses in between, from the same read
+        of the contacts (a mass changes no force, so the decision is the same either way)."""
+        return self._assess(ctx)
+
+    def replace_in_hold(self, ctx: StageContext, found) -> list[dict]:
+        """Replace what :meth:`assess_in_hold` found; returns the new batches, whose
+        fragments join the hold."""
         if found is None:
             return []
         batch = self._replace(ctx, *found)

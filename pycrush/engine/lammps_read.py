@@ -91,7 +91,13 @@ class LammpsReading:
 
     def max_contact_force(self) -> float:
         """Largest normal force of any contact, particle or wall [N] (a LAMMPS-side
-        reduction: one number crosses into Python, not the contact table)."""
+        reduction: one number crosses into Python, not the contact table; where the table
+        has been read at this state already, its maximum, without evaluating the computes
+        again)."""
+        hit = getattr(self, "_read_cache", {}).get("contacts")
+        if hit is not None and hit[0] == self._version and not self._topology_changed:
+            force = hit[1].normal_force
+            return float(force.max()) if len(force) else 0.0
         f = self._global("pc_fmax_pair") if self.natoms else 0.0
         if self._walls:
             f = max(f, float(np.max(self._global("pc_fmax_wall", vector=True))))
@@ -224,7 +230,13 @@ class LammpsReading:
         they involve (own and ghost, sorted by id) and the mask of the own ones."""
         self._refresh()
         nlocal = self._nlocal()
-        nall = nlocal + int(self.lmp.extract_setting("nghost"))
+        nghost = int(self.lmp.extract_setting("nghost"))
+        if self.nprocs == 1 and nghost == 0:
+            # one rank, no ghosts: the same arrays as the global reads, so a check, the
+            # hold's mass stabilisation and the loading's share one read of the contacts
+            # (each read evaluates compute pair/local: 63 ms at 21,000 particles, 2 steps)
+            return self.particles(), np.ones(nlocal, bool), self.contacts()
+        nall = nlocal + nghost
         f = self._fields(nall)
         f["position"] = f["position"].reshape(-1, 3)
         owned = np.arange(nall) < nlocal
