@@ -643,21 +643,23 @@ def test_a_stop_file_ends_the_run_at_its_next_checkpoint_and_resume_ends_like_an
 
 
 def test_a_holds_runs_keep_the_growth_within_the_skin_bound_with_as_many_runs_as_linear():
-    """The runs of a hold's ramp are cut so that no radius grows by more than an eighth of
-    the neighbour skin in one run (growing radii never trigger a neighbour rebuild). Along
+    """The runs of a hold's ramp are cut so that no radius grows by more than
+    GROWTH_PER_RUN (a quarter) of the neighbour skin in one run (growing radii never
+    trigger a neighbour rebuild). Along
     ease_out (twice the linear rate at its start, none at its end) the cut follows the
     profile: every run stays within the bound, and the ramp takes about as many runs as a
     linear one (not the twice as many its peak rate alone would give)."""
     from types import SimpleNamespace
-    from pycrush.breakage.hold import StaticHold
+    from pycrush.breakage.hold import GROWTH_PER_RUN, StaticHold
     from pycrush.breakage.hook import BreakageHook
     from pycrush.mechanics import ramp_fraction
     dt, ramp_steps, check_steps = 1e-7, 1000, 10_000     # the interval never limits here
+    assert GROWTH_PER_RUN <= 0.25     # two growing neighbours close by half the skin at most
 
     def runs_of_a_ramp(profile):
         cfg = _grain_cfg(expansion="static_solve", hold_ramp_profile=profile)
         hold = StaticHold(BreakageHook(cfg))
-        bound = 0.125 * hold.hook.neighbor_skin
+        bound = GROWTH_PER_RUN * hold.hook.neighbor_skin
         dr = 40 * bound                                  # 40 runs' worth of growth
         batch = {"ids": np.array([7]), "r0": np.array([1e-3]), "r1": np.array([1e-3 + dr])}
         engine = SimpleNamespace(start_growth=lambda *a, **k: None)
