@@ -385,15 +385,16 @@ def _describe(f: dataclasses.Field) -> str:
         return "one of " + ", ".join(repr(c) for c in m["choices"])
     lo, hi = m.get("lo"), m.get("hi")
     kind = f.type if isinstance(f.type, str) else f.type.__name__
+    article = "an" if kind[:1] in "aeiou" else "a"
     if lo is None and hi is None:
-        return f"a {kind}"
+        return f"{article} {kind}"
     left = "(" if m.get("lo_open") else "["
     right = ")" if m.get("hi_open") else "]"
     lo_s = "-inf" if lo is None else f"{lo:g}"
     hi_s = "inf" if hi is None else f"{hi:g}"
     if hi is None:
         right = ")"
-    return f"a {kind} in {left}{lo_s}, {hi_s}{right}"
+    return f"{article} {kind} in {left}{lo_s}, {hi_s}{right}"
 
 
 def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:

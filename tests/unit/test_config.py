@@ -29,7 +29,7 @@ def test_shipped_inputs_load(root):
     ({"specimen": {"particle_diameter_min_mm": 6.0}}, r"particle_diameter_min_mm = 6: must be <= \[specimen\]\.particle_diameter_max_mm"),
     ({"specimen": {"void_ratio": 0.2}}, r"\[specimen\]\.void_ratio = 0.2: must be a float in \(0.35, 2\]"),
     ({"specimen": {"void_ratio": "high"}}, r"\[specimen\]\.void_ratio = 'high'"),
-    ({"specimen": {"growth_steps": 1.5}}, r"\[specimen\]\.growth_steps = 1.5: must be a int"),
+    ({"specimen": {"growth_steps": 1.5}}, r"\[specimen\]\.growth_steps = 1.5: must be an int"),
     ({"material": {"poisson_ratio": 0.5}}, r"\[material\]\.poisson_ratio = 0.5: must be a float in \[0, 0.5\)"),
     ({"numerics": {"timestep_safety": 1.5}}, r"\[numerics\]\.timestep_safety = 1.5: must be a float in \(0, 1\]"),
     ({"specimen": {"size_distribution": "weibull"}}, r"size_distribution = 'weibull': must be one of 'uniform_number'"),
@@ -44,7 +44,7 @@ def test_shipped_inputs_load(root):
      r"plate_speed_m_s = 0.02: inertial number .* with \[numerics\]\.density_scaling = 100; must be <= 0\.0123 m/s"),
     ({"numerics": {"density_scaling": 0.5}}, r"\[numerics\]\.density_scaling = 0.5: must be a float in \[1, 10000\]"),
     ({"numerics": {"contact_law": "hooke"}}, r"\[numerics\]\.contact_law = 'hooke': must be one of 'hertz/material', 'hertz/history'"),
-    ({"numerics": {"omp_threads": 0}}, r"\[numerics\]\.omp_threads = 0: must be a int in \[1, 256\]"),
+    ({"numerics": {"omp_threads": 0}}, r"\[numerics\]\.omp_threads = 0: must be an int in \[1, 256\]"),
     ({"run": {"preset": "fastest"}}, r"\[run\]\.preset = 'fastest': must be one of '', 'fast'"),
 ])
 def test_bad_inputs_name_the_key(data, message):
@@ -138,7 +138,7 @@ def test_protocol_table_selects_a_protocol_and_validates_its_keys():
     assert config_from_dict({}).protocol.name == "oedometer"
     with pytest.raises(ConfigError, match=r"\[protocol\]\.name = 'shear': must be one of 'oedometer'"):
         config_from_dict({"protocol": {"name": "shear"}})
-    with pytest.raises(ConfigError, match=r"\[protocol\]\.grains = 0: must be a int in \[1, 100000\]"):
+    with pytest.raises(ConfigError, match=r"\[protocol\]\.grains = 0: must be an int in \[1, 100000\]"):
         config_from_dict({"protocol": {"name": "single_grain", "grains": 0}})
     with pytest.raises(ConfigError, match=r"\[protocol\]\.grains: unknown key; allowed keys: none$"):
         config_from_dict({"protocol": {"grains": 5}})      # the oedometer has no such key
