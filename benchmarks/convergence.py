@@ -4,9 +4,9 @@
 
 From the default configuration, one variant per parameter and factor: the fragment ramp
 duration (concurrent expansion), or the growth increments, relaxation tolerance and time
-limit (quasi_static), or the hold's ramp steps, halt tolerance, speed guard and step cap
-(static_solve, the default); then the breakage check interval and the time-step safety
-factor, each x 0.5 and x 2; the static solve's ramp x 0.25; loading mass scaling
+limit (quasi_static), or the hold's ramp steps, halt tolerance, speed guard, step cap and
+growth per run (static_solve, the default); then the breakage check interval and the
+time-step safety factor, each x 0.5 and x 2; the static solve's ramp x 0.25; loading mass scaling
 (``[numerics].mass_scaling_fraction`` 1: up to the smallest grain's diameter; with the loading
 masses following the contacts' stiffness, the default, and of size alone), alone and with the
 quarter ramp (``--only`` runs some of them). Every variant is an
@@ -70,6 +70,9 @@ def variants_for(base: dict) -> dict:
             v[f"tolerance_{tag}"] = {"breakage": {"hold_tolerance": f"x{factor}"}}
             v[f"speed_{tag}"] = {"breakage": {"hold_speed_m_s": f"x{factor}"}}
             v[f"cap_{tag}"] = {"breakage": {"hold_max_steps": f"x{factor}"}}
+            # the growth of one run of a hold's ramp: also how often particles are checked
+            # while fragments grow (a check follows every run)
+            v[f"growth_run_{tag}"] = {"breakage": {"hold_growth_per_run": f"x{factor}"}}
         else:
             v[f"ramp_{tag}"] = {"breakage": {"ramp_duration_s": f"x{factor}"}}
         v[f"check_{tag}"] = {"breakage": {"check_interval_s": f"x{factor}"}}

@@ -275,6 +275,13 @@ class BreakageSection:
                                   doc="static_solve: ... and none of them without a particle "
                                       "contact moves faster than this [m/s] (a flying fragment has "
                                       "no unbalanced force)")
+    hold_growth_per_run: float = _spec(0.125, lo=0.0, hi=0.25, lo_open=True,
+                                       doc="static_solve: most a growing radius changes within one "
+                                           "run of a hold, as a fraction of the neighbour skin (growth "
+                                           "triggers no neighbour rebuild; above 0.25 two growing "
+                                           "neighbours could close by more than half the skin). A "
+                                           "breakage check follows every run, so it also sets how "
+                                           "often particles are checked while fragments grow")
     hold_max_steps: int = _spec(50_000, lo=1, doc="static_solve: most relaxation steps after the "
                                                  "ramp (the cap; its share is in /checks hold_end)")
     hold_mass_scaling: bool = _spec(True, doc="static_solve: during a hold, particles lighter than "

@@ -48,15 +48,6 @@ if TYPE_CHECKING:
     from .hook import BreakageHook
 
 HALT_EVERY = 10           # steps between the halt rule's evaluations inside LAMMPS
-# The largest radius change of a growing particle within one run, as a fraction of the
-# neighbour skin: growing radii never trigger a neighbour rebuild, so each run starts with
-# one and the growth inside it must stay within the skin. A pair of growing particles
-# closes by at most half the skin in one run, a growing and a still one by a quarter; the
-# rest covers their motion (LAMMPS rebuilds when an atom has moved half the skin). An
-# eighth gave 33 steps a run late in a paper-scale run, each run paying its setup and its
-# contact read (about 12 steps' worth); a quarter cut the runs per 1,000 steps from 18.5
-# to 12.4 there (docs/speed-and-accuracy.md).
-GROWTH_PER_RUN = 0.25
 END_TOLERANCE, END_CAP = 1, 2
 NO_CONTACT_RATIO = 1e100    # the rule's ratio with no contact in the group (its scale is 1e-300)
 
@@ -206,15 +197,19 @@ class StaticHold:
     # ------------------------------------------------------------------ the solve
     def _chunk(self, ctx: StageContext, dt: float, check_steps: int, batches: list[dict]) -> int:
         """Steps of the next run: the check interval, shorter while fragments grow so that
-        no radius grows by more than GROWTH_PER_RUN of the neighbour skin within one run
-        (growing radii never trigger a neighbour rebuild; each run starts with one). A linear ramp
+        no radius grows by more than ``hold_growth_per_run`` of the neighbour skin within one
+        run (growing radii never trigger a neighbour rebuild; each run starts with one; a pair
+        of growing particles closes by twice that, the rest of the skin covers their motion).
+        A check follows every run, so this also sets how often particles are checked while
+        fragments grow: at 0.25 instead of 0.125, 18 % fewer breakages were found in holds
+        (docs/convergence-static_solve.md). A linear ramp
         grows at one rate; along another profile the bound follows the growth the profile
         makes from now on (ease_out: short runs first, longer ones as it slows), so that it
         needs as many runs as a linear ramp of the same length, not those of its peak rate."""
         growing = [bt for bt in batches if bt["hold_t1"] > ctx.time]
         if not growing:
             return check_steps
-        bound = GROWTH_PER_RUN * self.hook.neighbor_skin   # largest radius change a run [m]
+        bound = self.b.hold_growth_per_run * self.hook.neighbor_skin   # [m] in one run
         profile = self.b.hold_ramp_profile
         if profile == "linear":
             rate = max(bt["rate"] for bt in growing)

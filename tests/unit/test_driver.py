@@ -644,23 +644,22 @@ def test_a_stop_file_ends_the_run_at_its_next_checkpoint_and_resume_ends_like_an
 
 def test_a_holds_runs_keep_the_growth_within_the_skin_bound_with_as_many_runs_as_linear():
     """The runs of a hold's ramp are cut so that no radius grows by more than
-    GROWTH_PER_RUN (a quarter) of the neighbour skin in one run (growing radii never
-    trigger a neighbour rebuild). Along
+    hold_growth_per_run (an eighth by default) of the neighbour skin in one run (growing
+    radii never trigger a neighbour rebuild). Along
     ease_out (twice the linear rate at its start, none at its end) the cut follows the
     profile: every run stays within the bound, and the ramp takes about as many runs as a
     linear one (not the twice as many its peak rate alone would give)."""
     from types import SimpleNamespace
-    from pycrush.breakage.hold import GROWTH_PER_RUN, StaticHold
+    from pycrush.breakage.hold import StaticHold
     from pycrush.breakage.hook import BreakageHook
     from pycrush.mechanics import ramp_fraction
     dt, ramp_steps, check_steps = 1e-7, 1000, 10_000     # the interval never limits here
-    assert GROWTH_PER_RUN <= 0.25     # two growing neighbours close by half the skin at most
 
-    def runs_of_a_ramp(profile):
-        cfg = _grain_cfg(expansion="static_solve", hold_ramp_profile=profile)
+    def runs_of_a_ramp(profile, **growth):
+        cfg = _grain_cfg(expansion="static_solve", hold_ramp_profile=profile, **growth)
         hold = StaticHold(BreakageHook(cfg))
-        bound = GROWTH_PER_RUN * hold.hook.neighbor_skin
-        dr = 40 * bound                                  # 40 runs' worth of growth
+        bound = cfg.breakage.hold_growth_per_run * hold.hook.neighbor_skin
+        dr = 40 * 0.125 * hold.hook.neighbor_skin        # 40 runs' worth at the default
         batch = {"ids": np.array([7]), "r0": np.array([1e-3]), "r1": np.array([1e-3 + dr])}
         engine = SimpleNamespace(start_growth=lambda *a, **k: None)
         hold._start(SimpleNamespace(time=0.0, engine=engine), batch, ramp_steps * dt)
@@ -678,6 +677,7 @@ def test_a_holds_runs_keep_the_growth_within_the_skin_bound_with_as_many_runs_as
 
     linear, ease_out = runs_of_a_ramp("linear"), runs_of_a_ramp("ease_out")
     assert 40 <= linear <= 42                  # 40 runs' worth, whole steps a run
+    assert 80 <= runs_of_a_ramp("linear", hold_growth_per_run=0.0625) <= 84   # the key decides
     # within 10 % of linear's (whole steps cut each run a little short); runs cut at
     # ease_out's peak rate, twice linear's, would be about 84
     assert linear <= ease_out <= 1.1 * linear
