@@ -62,6 +62,24 @@ def run_with_tree(tree: Path | None, *args):
             os.environ["PYTHONPATH"] = path
 
 
+def in_hold_events(work: Path, name: str, seeds: int) -> tuple[list[int], np.ndarray]:
+    """Per run, the breakages found during holds; pooled, their F / F_lim at detection."""
+    import h5py
+    counts, ratios = [], []
+    for seed in range(1, seeds + 1):
+        path = work / f"{name}_{seed}" / "results.h5"
+        if not path.is_file():
+            continue
+        with h5py.File(path, "r") as f:
+            if "events" not in f:
+                counts.append(0)
+                continue
+            held = f["events/in_hold"][()] == 1
+            counts.append(int(held.sum()))
+            ratios.append(f["events/ratio"][()][held])
+    return counts, np.concatenate(ratios) if ratios else np.zeros(0)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config")
@@ -121,6 +139,18 @@ def main(argv=None) -> int:
     lines.append(f"| this (change) | {new['runs']} | " + " | ".join(cells) + " | "
                  + step_counts(work, "this", args.seeds) + " | " + fmt(*new["wall_time"])
                  + f" (x {out['wall_ratio'][0]:.3f} per seed, geometric mean) |")
+    from scipy import stats
+    held = {side: in_hold_events(work, side, args.seeds) for side in ("rev", "this")}
+    (n_ref, r_ref), (n_new, r_new) = held["rev"], held["this"]
+    t = stats.ttest_ind(n_new, n_ref, equal_var=False) if min(len(n_ref), len(n_new)) > 1 else None
+    out["in_hold_events"] = (float(np.mean(n_new) - np.mean(n_ref)),
+                             float(np.hypot(np.std(n_ref, ddof=1) / len(n_ref) ** 0.5,
+                                            np.std(n_new, ddof=1) / len(n_new) ** 0.5)),
+                             float(t.pvalue) if t is not None else np.nan)
+    q = (lambda r: f"{np.median(r):.3f} / {np.percentile(r, 90):.3f}" if len(r) else "–")
+    lines += ["", f"Breakages found during holds, per run: {args.against} {np.mean(n_ref):.1f}, this "
+              f"{np.mean(n_new):.1f} ({cell(*out['in_hold_events'])}); their F / F_lim at detection, "
+              f"median / p90 over all runs: {args.against} {q(r_ref)}, this {q(r_new)}."]
     text = "\n".join(lines)
     print(text)
     (work / "code_equivalence.json").write_text(json.dumps(dict(config=args.config, against=commit,
