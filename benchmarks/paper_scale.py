@@ -107,7 +107,9 @@ def measure(out: Path, wall: float, finished: bool = True) -> dict:
                 # what the plate travel alone costs at this throughput: the run's wall time if
                 # its holds were free (a floor no hold can lower)
                 moving_floor_min=atoms_moving / throughput / 60.0,
-                outside_lammps=(1.0 - comp["lammps_run_time_since_start"] / comp["wall_time"])
+                # (the LAMMPS time of every process of the run: a resumed run's "since start"
+                # is its last process only, which made a run resumed twice read 40 %)
+                outside_lammps=(1.0 - comp.get("lammps_run_time", np.nan) / comp["wall_time"])
                 if comp else np.nan,
                 strain=c["strain"].tolist(), n=c["particles"].tolist(), dt=c["timestep"].tolist(),
                 wall_at=(c["wall_time"] - c["wall_time"][0]).tolist(), folder_mb=size / 1e6)
@@ -202,7 +204,8 @@ def main(argv=None) -> int:
               f"{100 * row['strain_reached']:.1f} % strain, {row['events']} events, "
               f"{row['particles']} particles, held {row['held']:.3g} / moving "
               f"{row['moving']:.3g} steps, {row['atom_steps_per_s']:.3g} atom-steps/s, "
-              f"{100 * row['outside_lammps']:.0f} % outside LAMMPS", flush=True)
+              f"{100 * row['outside_lammps']:.0f} % outside LAMMPS" if np.isfinite(row['outside_lammps'])
+              else "(time outside LAMMPS not kept by that run)", flush=True)
         return case, row
 
     cases = [(c, r) for c in args.configurations for r in args.ranks]
@@ -255,8 +258,9 @@ def render(rows: dict, args) -> str:
         lines.append(f"| {c} | {ranks} | {100 * r['strain_reached']:.1f} %{stopped} | {r['wall'] / 60:.1f} | "
                      f"{r['events']} | {r['particles']} | {r['held']:.3g} | {r['moving']:.3g} | "
                      f"{r['holds']} ({r['capped']}) | {100 * r['on_tolerance']:.0f} % | "
-                     f"{r['atom_steps_per_s']:.3g} | {100 * r['outside_lammps']:.0f} % | "
-                     f"{r['folder_mb']:.0f} | {_held_share(r)} | {r.get('moving_floor_min', np.nan):.1f} |")
+                     f"{r['atom_steps_per_s']:.3g} | "
+                     + (f"{100 * r['outside_lammps']:.0f} % | " if np.isfinite(r['outside_lammps']) else "– | ")
+                     + f"{r['folder_mb']:.0f} | {_held_share(r)} | {r.get('moving_floor_min', np.nan):.1f} |")
     for c in dict.fromkeys(c for c, _ in rows):
         one = rows.get((c, 1))
         for ranks in sorted({r for cc, r in rows if cc == c and isinstance(r, int) and r > 1}):

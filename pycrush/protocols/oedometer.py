@@ -287,7 +287,9 @@ class Oedometer(Protocol):
             snapshots=len(rows), wall_time=wall, atom_steps=driver.atom_steps,
             atom_steps_per_s=driver.atom_steps / max(wall, 1e-9),
             lammps_run_time_since_start=engine.run_seconds - run0,
-            run_calls_since_start=engine.run_calls - calls0, rebalances=engine.rebalances)
+            run_calls_since_start=engine.run_calls - calls0, rebalances=engine.rebalances,
+            # over every process of the run (nan when resumed from an older checkpoint)
+            lammps_run_time=driver.lammps_seconds, run_calls=driver.lammps_runs)
         Progress("compress", driver.progress_enabled, label=self.cfg.run.name).done(
             f"displacement {last['displacement'] * 1e3:.3f} mm (strain {100 * last['strain']:.1f} % "
             f"of the consolidated height), stress {last['stress_vertical'] / 1e6:.3f} MPa, "

@@ -73,6 +73,11 @@ class Driver(LoadingStages):
         self.counters = {"events": 0}
         self.energy = EnergyBook()
         self.atom_steps = 0
+        # wall time inside LAMMPS' run and run calls of the loading stages, over every process
+        # of the run (a resumed run's own engine counts only its part); nan: a checkpoint
+        # written before they were kept
+        self.lammps_seconds = 0.0
+        self.lammps_runs = 0
         self.loading_elapsed = 0.0     # wall time of the loading stage in earlier processes
         self._loading_t0: float | None = None
         self.t_start = wallclock.monotonic()
@@ -177,7 +182,8 @@ class Driver(LoadingStages):
                      time=engine.time, step=engine.step, walls=engine.wall_state(),
                      simulation_density=self.cfg.simulation_density,
                      protocol=self.protocol.get_state(),
-                     driver=dict(atom_steps=self.atom_steps, warnings=self.warnings,
+                     driver=dict(atom_steps=self.atom_steps, lammps_seconds=self.lammps_seconds,
+                                 lammps_runs=self.lammps_runs, warnings=self.warnings,
                                  counters=self.counters, energy=self.energy.get_state(),
                                  loading_elapsed=self.loading_wall_time()) if loading else None,
                      hooks={h.name: h.get_state() for h in self.hooks} if loading else None)
@@ -194,6 +200,8 @@ class Driver(LoadingStages):
         if state["driver"] is not None:
             d = state["driver"]
             self.atom_steps, self.warnings = d["atom_steps"], list(d["warnings"])
+            self.lammps_seconds = d.get("lammps_seconds", float("nan"))
+            self.lammps_runs = d.get("lammps_runs", float("nan"))
             self.counters.update(d["counters"])
             self.energy.set_state(d["energy"])
             self.loading_elapsed = d["loading_elapsed"]

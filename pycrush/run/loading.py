@@ -123,11 +123,14 @@ class LoadingStages:
                 # never longer than chunk_steps: the guards sample the walls' work per chunk
                 steps = min(min(wanted + [loading.chunk_steps]), n_steps)
                 before = engine.atom_steps
+                seconds, calls = engine.run_seconds, engine.run_calls
                 engine.run(steps)
                 for h in self.hooks:
                     h.after_chunk(ctx, steps)
                 # what the hooks ran too (the held expansion stops the loading and runs)
                 self.atom_steps += engine.atom_steps - before
+                self.lammps_seconds += engine.run_seconds - seconds
+                self.lammps_runs += engine.run_calls - calls
                 since_progress += steps
                 if since_progress >= loading.chunk_steps:
                     since_progress = 0

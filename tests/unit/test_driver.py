@@ -164,6 +164,11 @@ def _resume_and_compare(cfg, cut, full, top):
         for k in a:
             if k != "wall_time":
                 np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
+    # the engine's run calls (and time, kept alike) over both processes, as if uninterrupted;
+    # the resumed process' own count is only its part
+    a, b = (json.loads((d / "summary.json").read_text())["stages"]["compress"] for d in (full, cut))
+    assert b["run_calls"] == a["run_calls"] == a["run_calls_since_start"]
+    assert b["run_calls_since_start"] < b["run_calls"]
 
 
 def test_a_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterrupted_one(tmp_path):
