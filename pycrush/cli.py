@@ -199,7 +199,7 @@ def cmd_study(args) -> int:
         res = run_study(args.study, executor=args.executor, jobs=args.jobs, mpi=args.mpi,
                         resume=args.resume, output=args.output, overwrite=args.overwrite,
                         quiet=args.quiet, scheduler=args.scheduler, partition=args.partition,
-                        time_min=args.time_min, requeues=args.requeues)
+                        time_min=args.time_min, requeues=args.requeues, runs=args.runs)
     except (ConfigError, FileExistsError, ExecutorError) as exc:
         print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -213,7 +213,9 @@ def cmd_study(args) -> int:
         return EXIT_STOPPED
     print(f"pycrush: study finished in {res['wall_time']:.0f} s ({res['executor']}): "
           f"{len(res['finished'])} runs done"
-          + (f", {len(res['failed'])} failed" if res["failed"] else "") + f"; report {res['report']}")
+          + (f", {len(res['failed'])} failed" if res["failed"] else "")
+          + (f"; {len(res['waiting'])} runs of the study not complete yet, no report"
+             if res["waiting"] else f"; report {res['report']}"))
     return EXIT_FAILED if res["failed"] else EXIT_OK
 
 
@@ -266,6 +268,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="slurm: a job that reaches its time limit is requeued up to N times and "
                          "continues from the run's last checkpoint (default 3)")
     st.add_argument("--resume", action="store_true", help="skip finished runs, continue unfinished ones")
+    st.add_argument("--runs", nargs="+", metavar="NAME",
+                    help="run only these runs of the study (names as in --status, e.g. "
+                         "configuration-9/seed-2): a study made in parts, on several machines or "
+                         "days; the report is written when every run is complete in the folder")
     st.add_argument("--status", action="store_true",
                     help="print where every run of the study folder is (complete, unfinished at "
                          "which strain, failed, not started) and run nothing")

@@ -13,11 +13,14 @@ Layout of the study folder (``[run].output`` or ``runs/<run.name>``)::
 Every run is its own process (locally ``--jobs`` at a time, on Dask workers, or as SLURM
 jobs), so a run that fails stops alone and is listed in the report with its error;
 ``--resume`` skips finished runs and continues unfinished ones from their checkpoints, under
-every executor. ``[cluster]`` in the study file may set ``executor``, ``jobs``, ``mpi``,
+every executor. ``--runs NAME...`` runs only those runs of the plan (a study spread over
+machines or days: each part into its own folder or, with ``--resume``, into one); the report is
+written once every run of the plan is complete in the folder. ``[cluster]`` in the study file may set ``executor``, ``jobs``, ``mpi``,
 ``scheduler``, ``partition``, ``time_min`` and ``requeues`` (command-line flags win).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import sys
@@ -67,10 +70,14 @@ def _last_line(log: Path) -> str:
 
 def run_study(study_file: str | Path, executor: str | None = None, jobs: int | None = None,
               mpi: int | None = None, resume: bool = False, output: str | Path | None = None,
-              overwrite: bool = False, quiet: bool = False, **executor_options) -> dict:
-    """Run (or resume) every run of a study and write its report; returns a summary dict
-    (study_dir, finished, failed {run: error}, report, wall_time)."""
-    plan = load_study(study_file)
+              overwrite: bool = False, quiet: bool = False, runs: list[str] | None = None,
+              **executor_options) -> dict:
+    """Run (or resume) every run of a study (or only ``runs``, by name as
+    ``configuration-9/seed-2``) and write its report once every run of the study is complete;
+    returns a summary dict (study_dir, finished, failed {run: error}, report, wall_time,
+    stopped, waiting: runs of the study not complete in the folder)."""
+    full = load_study(study_file)
+    plan = select_runs(full, runs) if runs else full
     opts = cluster_options(Path(study_file))
     executor = executor or opts.get("executor", "local")
     jobs = jobs or opts.get("jobs", 1)
@@ -85,7 +92,7 @@ def run_study(study_file: str | Path, executor: str | None = None, jobs: int | N
     if overwrite and not resume and study_dir.exists():
         shutil.rmtree(study_dir)
     if resume:
-        _refuse_changed_runs(plan, study_dir)
+        _refuse_changed_runs(full, study_dir)
     for sub in ("logs", "specimens", "runs"):
         (study_dir / sub).mkdir(parents=True, exist_ok=True)
     (study_dir / STOP).unlink(missing_ok=True)     # a --stop of before is done with
@@ -101,16 +108,36 @@ def run_study(study_file: str | Path, executor: str | None = None, jobs: int | N
     finished = [r.name for r in plan.runs if r.name not in failed and r.name not in stopped]
     for name, err in failed.items():
         say(f"study: {name} FAILED: {err}")
+    # runs of the study outside --runs that the folder does not hold finished yet
+    waiting = [r.name for r in full.runs if r.name not in {p.name for p in plan.runs}
+               and not run_is_complete(study_dir / "runs" / r.variant / f"seed-{r.seed}")]
     report = None
     if stopped:          # not over: a report of part of the study would read like all of it
         say(f"study: stopped as asked: {len(stopped)} runs not finished (at their checkpoints or "
             f"not started); continue with --resume")
+    elif waiting:
+        say(f"study: {len(full.runs) - len(waiting)} of {len(full.runs)} runs complete in "
+            f"{study_dir}; the report is written when all are (the others: --resume, or "
+            f"--runs {' '.join(waiting)})")
     elif finished:
         from .report import write_study_report
-        report = write_study_report(study_dir, plan, failed, quiet=quiet)
+        report = write_study_report(study_dir, full, failed, quiet=quiet)
         say(f"study: report in {report}")
     return dict(study_dir=str(study_dir), finished=finished, failed=failed, report=str(report),
-                wall_time=time.monotonic() - t0, executor=executor, stopped=stopped)
+                wall_time=time.monotonic() - t0, executor=executor, stopped=stopped, waiting=waiting)
+
+
+def select_runs(plan: StudyPlan, names: list[str]) -> StudyPlan:
+    """The plan with only the named runs (and the specimens they compress)."""
+    known = {r.name: r for r in plan.runs}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ConfigError(f"--runs {' '.join(unknown)}: not a run of this study; its runs are "
+                          f"{', '.join(known)}")
+    runs = [r for r in plan.runs if r.name in set(names)]
+    return dataclasses.replace(plan, runs=runs,
+                               specimens={k: v for k, v in plan.specimens.items()
+                                          if k in {r.specimen for r in runs}})
 
 
 def _refuse_changed_runs(plan: StudyPlan, study_dir: Path) -> None:

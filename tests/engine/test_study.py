@@ -292,3 +292,34 @@ def test_stop_ends_a_running_study_at_checkpoints_and_resume_ends_like_the_unint
         for k in a:
             if k != "wall_time":
                 np.testing.assert_array_equal(a[k], b[k], err_msg=f"{table}/{k}")
+
+
+def test_a_study_made_in_parts_reports_once_every_run_is_there(tiny_study, tmp_path, monkeypatch, capsys):
+    """--runs: a study spread over machines or days runs only the named runs; the report waits
+    for the rest and is written by the part that completes the study."""
+    from pycrush.cli import main
+    parts = tmp_path / "parts"
+    shutil.copytree(tiny_study[0], parts, ignore=shutil.ignore_patterns("report"))
+    for seed in (1, 2):
+        shutil.rmtree(_run(parts, "configuration-45", seed))
+    commands = []
+    real = study_mod.executors.LocalExecutor.submit
+    monkeypatch.setattr(study_mod.executors.LocalExecutor, "submit",
+                        lambda self, cmd, log, **kw: commands.append(cmd) or real(self, cmd, log, **kw))
+    assert main(["study", str(STUDY), "-o", str(parts), "--resume", "-q",
+                 "--runs", "configuration-45/seed-2"]) == 0
+    out = capsys.readouterr().out
+    assert "1 runs of the study not complete yet, no report" in out
+    assert len(commands) == 1 and "--from-specimen" in commands[0]   # its specimen was there
+    assert str(_run(parts, "configuration-45", 2)) in commands[0]
+    assert not (parts / "report").exists()
+    assert not _run(parts, "configuration-45", 1).exists()
+    res = study_mod.run_study(STUDY, output=parts, resume=True, quiet=True,
+                              runs=["configuration-45/seed-1"])
+    assert res["waiting"] == [] and len(commands) == 2
+    report = (parts / "report" / "report.md").read_text()
+    assert "| configuration-45 | 2 |" in report and "| configuration-4 | 2 |" in report
+    with pytest.raises(ConfigError, match=r"--runs configuration-9/seed-1: not a run of this study; "
+                                          r"its runs are configuration-4/seed-1, ") as exc:
+        study_mod.run_study(STUDY, output=tmp_path / "none", runs=["configuration-9/seed-1"])
+    assert "\n" not in str(exc.value) and not (tmp_path / "none").exists()
