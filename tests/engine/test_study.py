@@ -323,3 +323,30 @@ def test_a_study_made_in_parts_reports_once_every_run_is_there(tiny_study, tmp_p
                                           r"its runs are configuration-4/seed-1, ") as exc:
         study_mod.run_study(STUDY, output=tmp_path / "none", runs=["configuration-9/seed-1"])
     assert "\n" not in str(exc.value) and not (tmp_path / "none").exists()
+
+
+def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_study, root, tmp_path):
+    """benchmarks/paper_study.py keeps a study's runs as rows of a table (a paper-scale study
+    is made in parts); the claims it computes from the rows are the study report's."""
+    import importlib.util
+    import sys
+    sys.path.insert(0, str(root / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("_paper_study", root / "benchmarks" / "paper_study.py")
+    ps = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ps)
+    out, _ = tiny_study
+    table = tmp_path / "runs.csv"
+    dirs = [str(_run(out, v, s)) for v in ("configuration-4", "configuration-45") for s in (1, 2)]
+    ps.main(["add", *dirs[:3], "--table", str(table), "--code", "test"])
+    ps.main(["add", *dirs[2:], "--table", str(table)])          # seed 2 of 45 again: replaced
+    rows = ps.read_table(table)
+    assert [(r["configuration"], r["breakage_seed"]) for r in rows] == [("4", "1"), ("4", "2"),
+                                                                       ("45", "1"), ("45", "2")]
+    doc = ps.claims_doc(rows)
+    report = (out / "report" / "report.md").read_text()
+    claims_rows = [l for l in report.splitlines() if l.startswith("| the ") or l.startswith("| there ")
+                   or l.startswith("| no particle")]
+    assert len(claims_rows) == 10
+    for line in claims_rows:
+        assert line in doc
+    assert "| 4 | 1 |" in doc and "run folder (seed-1)" in doc

@@ -1,0 +1,199 @@
+"""The paper-scale study put together from runs made on different machines and days.
+
+    .venv/bin/python benchmarks/paper_study.py add RUN_DIR... [--code REV]
+    .venv/bin/python benchmarks/paper_study.py claims [--doc NAME]
+
+A run of ``pycrush study inputs/self_organization.toml`` takes 2-5 hours on one core, the
+study of 8 runs more than a working session, and a machine that is not kept loses its study
+folder (docs/paper-scale.md). So the study's runs are made a few at a time, and what the
+study report needs of each run, its headline numbers (the ones `pycrush study` puts in
+report.md and study.h5: pycrush.analysis.report.headline) and its generation tables, is kept
+as one row of the committed table ``docs/paper-scale-study-runs.csv``:
+
+- ``add RUN_DIR...`` analyses each finished run folder (a study's runs/<variant>/seed-<N>, or
+  any run of the study file) and writes its row, replacing an earlier row of the same
+  configuration and breakage seed; the row records the machine, LAMMPS version, pycrush
+  revision (``--code``, e.g. the commit the run's checkout was at), wall time and date.
+- ``claims`` groups the rows by configuration and checks the paper's claims exactly as the
+  study report does (pycrush/study/claims.py: Welch's t-test at 95 % on 4 against 45
+  fragments), with the per-configuration means ± standard errors and every row; with
+  ``--doc NAME`` into docs/paper-scale-study-<NAME>.md.
+
+Rows whose run folder was not kept (runs made before this script) were copied from the tables
+of docs/paper-comparison.md by hand; their ``source`` column says so, and numbers the doc did
+not give are empty.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(HERE))
+
+TABLE = HERE / "docs" / "paper-scale-study-runs.csv"
+# what a row keeps besides the headline numbers
+META = ("configuration", "breakage_seed", "specimen_seed", "source", "code", "machine", "date",
+        "wall_time_min", "lammps_run_time_s", "alpha_range_mm", "mass_percent_by_generation",
+        "particles_by_generation", "events_by_generation")
+
+
+def _ints(values) -> str:
+    return " ".join(str(int(round(float(v)))) for v in values)
+
+
+def row_of(run_dir: Path, code: str) -> dict:
+    """One run folder's row (analysed first where it has not been)."""
+    from pycrush.analysis.report import headline
+    from pycrush.analysis.run import analyze_run, load_analysis
+    from pycrush.config import load_config
+    from pycrush.study.report import _ran_on
+    cfg = load_config(run_dir / "config.toml")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    if not summary.get("complete"):
+        raise SystemExit(f"{run_dir}: the run is not complete (summary.json); finish it first")
+    analyze_run(run_dir, progress=False)
+    a = load_analysis(run_dir)
+    head = headline(a, summary)
+    g, e = a["generations"], a["events_per_generation"]
+    comp = summary.get("stages", {}).get("compress", {})
+    row = dict(configuration=int(cfg.breakage.configuration), breakage_seed=int(cfg.breakage.seed),
+               specimen_seed=int(cfg.run.seed), source=f"run folder ({run_dir.name})", code=code,
+               machine=_ran_on(run_dir / "results.h5"),
+               date=datetime.date.today().isoformat(),
+               wall_time_min=round(float(comp.get("wall_time", np.nan)) / 60, 1),
+               lammps_run_time_s=round(float(summary.get("lammps_run_time", np.nan)), 1),
+               mass_percent_by_generation=" ".join(f"{v:.1f}" for v in g["mass_percent"]),
+               particles_by_generation=_ints(g["number"]),
+               events_by_generation=_ints(e["events"]))
+    for k, v in head.items():
+        if k not in row and k != "wall_time_s":
+            row[k] = v if isinstance(v, str) else float(v)
+    return row
+
+
+def read_table(path: Path = TABLE) -> list[dict]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def write_table(rows: list[dict], path: Path = TABLE) -> None:
+    keys = list(META)
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    rows = sorted(rows, key=lambda r: (int(r["configuration"]), int(r["breakage_seed"])))
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _cell(r.get(k, "")) for k in keys})
+
+
+def _cell(v):
+    if isinstance(v, float):
+        return "" if not np.isfinite(v) else repr(v)      # exact: claims from the table = the report's
+    return v
+
+
+def _num(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return np.nan
+
+
+def claims_doc(rows: list[dict]) -> str:
+    from pycrush.analysis.ensemble import CONFIDENCE, mean_se
+    from pycrush.study import claims
+    by_n: dict[int, list[dict]] = {}
+    for r in rows:
+        by_n.setdefault(int(r["configuration"]), []).append(
+            {k: _num(v) for k, v in r.items() if k not in META})
+    order = sorted(by_n)
+    lines = ["# The paper-scale study, run by run", "",
+             f"Written by `benchmarks/paper_study.py claims` on {datetime.date.today().isoformat()} "
+             f"from docs/paper-scale-study-runs.csv ({len(rows)} runs: "
+             + ", ".join(f"{len(by_n[n])} with {n} fragments" for n in order) + "). "
+             "Every run is `inputs/self_organization.toml` (845 grains, the paper's table), "
+             "breakage seeds on the one specimen the study prepares; the table's columns say "
+             "where and with which code each run was made. docs/paper-comparison.md discusses "
+             "them.", ""]
+    if len(order) >= 2:
+        table_rows = claims.evaluate(by_n)
+        lines += ["## The paper's claims", "",
+                  f"As the study report checks them: the change from {order[0]} to {order[-1]} "
+                  f"fragments, Welch's two-sided t-test at {100 * CONFIDENCE:.0f} % (a "
+                  "configuration with one run has no standard error: its verdict is the sign "
+                  "alone, marked so).", "", claims.claims_table(table_rows, order), ""]
+    keys = ["alpha", "alpha_r2", "relative_breakage", "p_y_MPa", "onset_stress_MPa",
+            "compression_index", "p_mean_after_yield_MPa", "events", "particles",
+            "stress_final_MPa", "anisotropy_final", "contacts_final", "normal_force_mean_N",
+            "coordination_final", "coordination_peak", "generation_max", "returned"]
+    from pycrush.analysis.report import HEADLINE_NAMES
+
+    def pm(values):
+        m, se, n = mean_se(values)
+        if not np.isfinite(m):
+            return "–"
+        return f"{m:.4g} ± {se:.2g}" if n > 1 and np.isfinite(se) else f"{m:.4g}"
+    lines += ["## Means ± standard errors per configuration", "",
+              "| quantity | " + " | ".join(f"{n} (n = {len(by_n[n])})" for n in order) + " |",
+              "|---|" + "---|" * len(order)]
+    for k in keys:
+        lines.append(f"| {HEADLINE_NAMES.get(k, k)} | "
+                     + " | ".join(pm([h.get(k, np.nan) for h in by_n[n]]) for n in order) + " |")
+    lines += ["", "## Every run", "",
+              "| configuration | seed | wall [min] | events | particles | B_r | alpha (range mm, r²) | "
+              "p_y [MPa] | mass % by generation | source | code | machine |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (int(r["configuration"]), int(r["breakage_seed"]))):
+        lines.append("| " + " | ".join([
+            r["configuration"], r["breakage_seed"], r.get("wall_time_min") or "–",
+            r.get("events", ""), r.get("particles", ""), r.get("relative_breakage", ""),
+            f"{r.get('alpha', '')} ({r.get('alpha_range_mm', '')}, {r.get('alpha_r2', '')})",
+            r.get("p_y_MPa", ""), r.get("mass_percent_by_generation", ""), r["source"],
+            r.get("code", ""), r.get("machine", "")]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("add", help="add finished run folders' rows to the table")
+    a.add_argument("runs", nargs="+", type=Path)
+    a.add_argument("--code", default="", help="the pycrush revision the runs were made with")
+    a.add_argument("--table", type=Path, default=TABLE)
+    c = sub.add_parser("claims", help="the claims and per-configuration means from the table")
+    c.add_argument("--table", type=Path, default=TABLE)
+    c.add_argument("--doc", help="write docs/paper-scale-study-<DOC>.md")
+    args = ap.parse_args(argv)
+    rows = read_table(args.table)
+    if args.cmd == "add":
+        for d in args.runs:
+            new = row_of(d, args.code)
+            rows = [r for r in rows if (int(r["configuration"]), int(r["breakage_seed"])) !=
+                    (new["configuration"], new["breakage_seed"])] + [new]
+            print(f"{d}: {new['configuration']} fragments, seed {new['breakage_seed']}: "
+                  f"{int(new['events'])} events, B_r {new['relative_breakage']:.3f}")
+        write_table(rows, args.table)
+        print(f"wrote {args.table}")
+        return
+    text = claims_doc(rows)
+    if args.doc:
+        out = HERE / "docs" / f"paper-scale-study-{args.doc}.md"
+        out.write_text(text)
+        print(f"wrote {out}")
+    else:
+        print(text)
+
+
+if __name__ == "__main__":
+    main()
