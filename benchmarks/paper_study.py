@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/paper_study.py add RUN_DIR... [--code REV]
     .venv/bin/python benchmarks/paper_study.py claims [--doc NAME]
+    .venv/bin/python benchmarks/paper_study.py figures [--doc NAME]
 
 A run of ``pycrush study inputs/self_organization.toml`` takes 2-5 hours on one core, the
 study of 8 runs more than a working session, and a machine that is not kept loses its study
@@ -14,10 +15,17 @@ as one row of the committed table ``docs/paper-scale-study-runs.csv``:
   any run of the study file) and writes its row, replacing an earlier row of the same
   configuration and breakage seed; the row records the machine, LAMMPS version, pycrush
   revision (``--code``, e.g. the commit the run's checkout was at), wall time and date.
+  With the row it writes docs/paper-scale-study/<variant>_seed-<N>.json: the run's analysis
+  without its particle and contact tables (series, gradations, generation tables, the dense
+  compression record, the snapshots' roses and PDFs; numbers to 7 significant digits), a
+  few tens of kB, which is all the study's figures draw.
 - ``claims`` groups the rows by configuration and checks the paper's claims exactly as the
   study report does (pycrush/study/claims.py: Welch's t-test at 95 % on 4 against 45
   fragments), with the per-configuration means ± standard errors and every row; with
   ``--doc NAME`` into docs/paper-scale-study-<NAME>.md.
+- ``figures`` draws the study report's figures (pycrush.study.report.study_figures: ensemble
+  bands per configuration, and the first seed of each overlaid) from those files; with
+  ``--doc NAME`` into docs/paper-scale-study-<NAME>/ (PNG).
 
 Rows whose run folder was not kept (runs made before this script) were copied from the tables
 of docs/paper-comparison.md by hand; their ``source`` column says so, and numbers the doc did
@@ -38,6 +46,10 @@ HERE = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(HERE))
 
 TABLE = HERE / "docs" / "paper-scale-study-runs.csv"
+ANALYSES = HERE / "docs" / "paper-scale-study"      # one compact analysis per run (JSON)
+# what the figures read of a snapshot (its particle and contact tables are most of the bytes)
+SNAPSHOT_KEEP = ("coordination", "coordination_pdf", "force_pdf", "force_pdf_x", "rose_mean_force",
+                 "rose_share", "rose_theta")
 # what a row keeps besides the headline numbers
 META = ("configuration", "breakage_seed", "specimen_seed", "source", "code", "machine", "date",
         "wall_time_min", "lammps_run_time_s", "alpha_range_mm", "mass_percent_by_generation",
@@ -48,8 +60,9 @@ def _ints(values) -> str:
     return " ".join(str(int(round(float(v)))) for v in values)
 
 
-def row_of(run_dir: Path, code: str) -> dict:
-    """One run folder's row (analysed first where it has not been)."""
+def row_of(run_dir: Path, code: str, analyses: Path = ANALYSES) -> dict:
+    """One run folder's row (analysed first where it has not been); its compact analysis goes
+    to ``analyses``."""
     from pycrush.analysis.report import headline
     from pycrush.analysis.run import analyze_run, load_analysis
     from pycrush.config import load_config
@@ -61,6 +74,9 @@ def row_of(run_dir: Path, code: str) -> dict:
     analyze_run(run_dir, progress=False)
     a = load_analysis(run_dir)
     head = headline(a, summary)
+    analyses.mkdir(parents=True, exist_ok=True)
+    (analyses / f"{variant_of(cfg.breakage.configuration, cfg.breakage.seed)}.json").write_text(
+        json.dumps(compact_analysis(a), separators=(",", ":")))
     g, e = a["generations"], a["events_per_generation"]
     comp = summary.get("stages", {}).get("compress", {})
     row = dict(configuration=int(cfg.breakage.configuration), breakage_seed=int(cfg.breakage.seed),
@@ -76,6 +92,42 @@ def row_of(run_dir: Path, code: str) -> dict:
         if k not in row and k != "wall_time_s":
             row[k] = v if isinstance(v, str) else float(v)
     return row
+
+
+def compact_analysis(a: dict) -> dict:
+    """An analysis (pycrush.analysis.run.load_analysis) as JSON-able lists, without the
+    snapshots' particle and contact tables."""
+    def lists(group):
+        return {k: _seven(np.asarray(v)) for k, v in group.items()}
+    out = {g: lists(a[g]) for g in ("series", "gradation", "generations", "events_per_generation",
+                                    "record") if g in a}
+    out["attrs"] = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in a["attrs"].items()}
+    out["snapshots"] = [lists({k: v for k, v in snap.items() if k in SNAPSHOT_KEEP})
+                        for snap in a["snapshots"]]
+    return out
+
+
+def _seven(v: np.ndarray):
+    """As a list, floats to 7 significant digits (what a figure or a mean can show; the
+    files stay a few tens of kB)."""
+    if v.dtype.kind != "f":
+        return v.tolist()
+    return np.array([float(f"{x:.7g}") for x in v.ravel()]).reshape(v.shape).tolist()
+
+
+def expand_analysis(d: dict) -> dict:
+    """:func:`compact_analysis` back as numpy arrays (what the plotting functions read)."""
+    def arrays(group):
+        return {k: np.asarray(v) for k, v in group.items()}
+    a = {g: arrays(d[g]) for g in ("series", "gradation", "generations", "events_per_generation",
+                                   "record") if g in d}
+    a["attrs"], a["protocol"] = dict(d["attrs"]), "oedometer"
+    a["snapshots"] = [arrays(s) for s in d["snapshots"]]
+    return a
+
+
+def variant_of(configuration, seed) -> str:
+    return f"configuration-{int(configuration)}_seed-{int(seed)}"
 
 
 def read_table(path: Path = TABLE) -> list[dict]:
@@ -164,6 +216,24 @@ def claims_doc(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def figures(rows: list[dict], out: Path, analyses: Path = ANALYSES) -> list[Path]:
+    """The study report's figures from the runs' compact analyses (PNG only)."""
+    from pycrush.study.report import study_figures
+    by_variant: dict[str, list[dict]] = {}
+    for r in sorted(rows, key=lambda r: (int(r["configuration"]), int(r["breakage_seed"]))):
+        path = analyses / f"{variant_of(r['configuration'], r['breakage_seed'])}.json"
+        if path.is_file():
+            by_variant.setdefault(f"configuration-{r['configuration']}", []).append(
+                expand_analysis(json.loads(path.read_text())))
+    if not by_variant:
+        raise SystemExit(f"no compact analysis in {analyses}: `add` the run folders first")
+    written = study_figures(by_variant, out)
+    for p in written:
+        if p.suffix == ".pdf":
+            p.unlink()
+    return [p for p in written if p.suffix == ".png"]
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -171,20 +241,30 @@ def main(argv=None) -> None:
     a.add_argument("runs", nargs="+", type=Path)
     a.add_argument("--code", default="", help="the pycrush revision the runs were made with")
     a.add_argument("--table", type=Path, default=TABLE)
+    a.add_argument("--analyses", type=Path, default=ANALYSES)
     c = sub.add_parser("claims", help="the claims and per-configuration means from the table")
     c.add_argument("--table", type=Path, default=TABLE)
     c.add_argument("--doc", help="write docs/paper-scale-study-<DOC>.md")
+    f = sub.add_parser("figures", help="the study report's figures from the runs' compact analyses")
+    f.add_argument("--table", type=Path, default=TABLE)
+    f.add_argument("--analyses", type=Path, default=ANALYSES)
+    f.add_argument("--doc", help="write docs/paper-scale-study-<DOC>/ (default: ./paper-study-figures)")
     args = ap.parse_args(argv)
     rows = read_table(args.table)
     if args.cmd == "add":
         for d in args.runs:
-            new = row_of(d, args.code)
+            new = row_of(d, args.code, args.analyses)
             rows = [r for r in rows if (int(r["configuration"]), int(r["breakage_seed"])) !=
                     (new["configuration"], new["breakage_seed"])] + [new]
             print(f"{d}: {new['configuration']} fragments, seed {new['breakage_seed']}: "
                   f"{int(new['events'])} events, B_r {new['relative_breakage']:.3f}")
         write_table(rows, args.table)
         print(f"wrote {args.table}")
+        return
+    if args.cmd == "figures":
+        out = HERE / "docs" / f"paper-scale-study-{args.doc}" if args.doc else Path("paper-study-figures")
+        for p in figures(rows, out, args.analyses):
+            print(f"wrote {p}")
         return
     text = claims_doc(rows)
     if args.doc:

@@ -35,9 +35,24 @@ def _pm(t) -> str:
     return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g} (n = 1)"
 
 
-def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bool = True) -> Path:
+def study_figures(analyses: dict[str, list[dict]], out: Path) -> list[Path]:
+    """The study's figures from {variant: [analysis of each of its runs]} (variants in order):
+    ensemble means with ± 1 standard error bands into ``out``, and the first run of every
+    variant overlaid into ``out/seed-1`` (gradations, roses and PDFs do not average)."""
     from ..plotting.ensemble import write_figures as band_figures
     from ..plotting.study import write_figures as overlay_figures
+    curves = {}
+    for v, runs in analyses.items():
+        if runs:
+            curves[v] = {k: curve_mean_se([a["series"][k] for a in runs]) for k in SERIES}
+            curves[v]["runs"] = len(runs)
+            curves[v]["record"] = record_mean_se([a.get("record") or {} for a in runs])
+    figures = band_figures(curves, out) if curves else []
+    first = {v: runs[0] for v, runs in analyses.items() if runs}
+    return figures + overlay_figures(first, out / "seed-1")
+
+
+def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bool = True) -> Path:
     heads, analyses, machines = {}, {}, set()
     for run in plan.runs:
         if run.name in failed:
@@ -57,18 +72,7 @@ def write_study_report(study_dir: Path, plan: StudyPlan, failed: dict, quiet: bo
         ens[v]["names"] = names
     out = study_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
-    # figures: ensemble bands, and seed 1 of every variant overlaid
-    curves = {}
-    for v in variants:
-        runs = [analyses[n]["series"] for n in ens[v]["names"]]
-        if runs:
-            curves[v] = {k: curve_mean_se([s[k] for s in runs]) for k in SERIES}
-            curves[v]["runs"] = len(runs)
-            curves[v]["record"] = record_mean_se([analyses[n].get("record") or {}
-                                                  for n in ens[v]["names"]])
-    figures = band_figures(curves, out) if curves else []
-    first = {v: analyses[ens[v]["names"][0]] for v in variants if ens[v]["names"]}
-    figures += overlay_figures(first, out / "seed-1")
+    figures = study_figures({v: [analyses[n] for n in ens[v]["names"]] for v in variants}, out)
     keys = [k for k in ("alpha", "relative_breakage", "p_y_MPa", "events", "particles", "e_start",
                         "e_final", "stress_final_MPa", "wall_time_s", "returned") if k in numeric]
     lines = ["# pycrush study report", "",

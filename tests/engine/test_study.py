@@ -337,8 +337,9 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     out, _ = tiny_study
     table = tmp_path / "runs.csv"
     dirs = [str(_run(out, v, s)) for v in ("configuration-4", "configuration-45") for s in (1, 2)]
-    ps.main(["add", *dirs[:3], "--table", str(table), "--code", "test"])
-    ps.main(["add", *dirs[2:], "--table", str(table)])          # seed 2 of 45 again: replaced
+    kept = tmp_path / "analyses"
+    ps.main(["add", *dirs[:3], "--table", str(table), "--code", "test", "--analyses", str(kept)])
+    ps.main(["add", *dirs[2:], "--table", str(table), "--analyses", str(kept)])   # 45/1 replaced
     rows = ps.read_table(table)
     assert [(r["configuration"], r["breakage_seed"]) for r in rows] == [("4", "1"), ("4", "2"),
                                                                        ("45", "1"), ("45", "2")]
@@ -350,3 +351,17 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     for line in claims_rows:
         assert line in doc
     assert "| 4 | 1 |" in doc and "run folder (seed-1)" in doc
+    # the compact analyses keep what the figures draw, and draw the report's figures
+    from pycrush.analysis.run import load_analysis
+    full = load_analysis(_run(out, "configuration-45", 2))
+    back = ps.expand_analysis(json.loads((kept / "configuration-45_seed-2.json").read_text()))
+    for group in ("series", "gradation", "record", "generations"):
+        for k, v in full[group].items():
+            np.testing.assert_allclose(back[group][k], v, rtol=6e-7)      # 7 digits kept
+    assert back["snapshots"][-1].keys() == set(ps.SNAPSHOT_KEEP)
+    np.testing.assert_allclose(back["snapshots"][-1]["rose_share"], full["snapshots"][-1]["rose_share"],
+                               rtol=6e-7)
+    pngs = ps.figures(rows, tmp_path / "figs", kept)
+    report_pngs = sorted(p.relative_to(out / "report") for p in (out / "report").rglob("*.png"))
+    assert sorted(p.relative_to(tmp_path / "figs") for p in pngs) == report_pngs
+    assert not list((tmp_path / "figs").rglob("*.pdf"))
