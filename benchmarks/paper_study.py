@@ -84,7 +84,8 @@ def row_of(run_dir: Path, code: str, analyses: Path = ANALYSES) -> dict:
                machine=_ran_on(run_dir / "results.h5"),
                date=datetime.date.today().isoformat(),
                wall_time_min=round(float(comp.get("wall_time", np.nan)) / 60, 1),
-               lammps_run_time_s=round(float(summary.get("lammps_run_time", np.nan)), 1),
+               # the loading's LAMMPS time over every process of the run (resumes included)
+               lammps_run_time_s=round(float(comp.get("lammps_run_time", np.nan)), 1),
                mass_percent_by_generation=" ".join(f"{v:.1f}" for v in g["mass_percent"]),
                particles_by_generation=_ints(g["number"]),
                events_by_generation=_ints(e["events"]))

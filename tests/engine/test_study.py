@@ -351,6 +351,8 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     for line in claims_rows:
         assert line in doc
     assert "| 4 | 1 |" in doc and "run folder (seed-1)" in doc
+    for r in rows:      # the loading's time in LAMMPS, a part of its wall time
+        assert 0 < float(r["lammps_run_time_s"]) <= 60 * float(r["wall_time_min"]) + 3   # minutes to 0.1
     # the compact analyses keep what the figures draw, and draw the report's figures
     from pycrush.analysis.run import load_analysis
     full = load_analysis(_run(out, "configuration-45", 2))
