@@ -189,7 +189,9 @@ def claims_doc(rows: list[dict]) -> str:
     keys = ["alpha", "alpha_r2", "relative_breakage", "p_y_MPa", "onset_stress_MPa",
             "compression_index", "p_mean_after_yield_MPa", "events", "particles",
             "stress_final_MPa", "anisotropy_final", "contacts_final", "normal_force_mean_N",
-            "coordination_final", "coordination_peak", "generation_max", "returned"]
+            "coordination_final", "coordination_peak", "generation_max", "returned",
+            "alpha_crushable", "alpha_crushable_r2", "rattler_share_final",
+            "coordination_peak_crushable"]
     from pycrush.analysis.report import HEADLINE_NAMES
 
     def pm(values):

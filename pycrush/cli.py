@@ -220,6 +220,7 @@ def cmd_study(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .analysis.fractal import FITS      # numpy only: the parser stays quick to build
     p = argparse.ArgumentParser(prog="pycrush", description=__doc__.split("\n")[0] + "\n\n" +
                                 "Exit codes: 0 success, 1 simulation failed, 2 bad input, 130 interrupted.",
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -288,10 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "RUN_DIR/analysis.h5: gradations, fractal dimension, B_r, particle "
                                    "stress, fabric, roses, PDFs, generation tables. Idempotent.")
     a.add_argument("run_dir", nargs="+")
-    a.add_argument("--alpha-fit", choices=("paper", "sizes", "even", "fragments"), default="paper",
+    a.add_argument("--alpha-fit", choices=FITS, default="paper",
                    help="points of the fractal-dimension fit: every particle over all sizes "
-                        "(paper, default), each distinct size, sizes evenly in log d, or only "
-                        "fragment sizes below the initial d_min (pycrush/analysis/fractal.py)")
+                        "(paper, default), each distinct size, sizes evenly in log d, only "
+                        "fragment sizes below the initial d_min, or only the sizes at or above "
+                        "the comminution limit (crushable; pycrush/analysis/fractal.py)")
     a.add_argument("--quiet", "-q", action="store_true")
     a.set_defaults(func=cmd_analyze)
     rp = sub.add_parser("report", help="figures (PNG+PDF) and a markdown report of one or more runs",
@@ -300,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("run_dir", nargs="+")
     rp.add_argument("--out", required=True, help="output folder")
     rp.add_argument("--reanalyze", action="store_true", help="rebuild analysis.h5 even if present")
-    rp.add_argument("--alpha-fit", choices=("paper", "sizes", "even", "fragments"), default="paper",
+    rp.add_argument("--alpha-fit", choices=FITS, default="paper",
                     help="as for analyze (used when analysis.h5 is built)")
     rp.add_argument("--quiet", "-q", action="store_true")
     rp.set_defaults(func=cmd_report)

@@ -14,7 +14,12 @@ alpha together with its range, number of points and r^2:
   the range counting alike (this weights the steep end at the largest grains, where the
   initial gradation stops, and gave r^2 = 0.83 on the small sample);
 - ``"fragments"``: distinct sizes below the smallest initial diameter only (where every
-  particle is a fragment).
+  particle is a fragment);
+- ``"crushable"``: every particle at or above the comminution limit ``d_limit`` only (the
+  sizes that can still break). Below the limit pieces pile up without breaking again, so
+  their counting function is nearly flat (a 9-fragment paper-scale run: local alpha 0.07
+  below 0.2 mm, where 56 % of its particles lie below the 0.625 mm limit), and the whole-range
+  fit bends down with their share: r^2 0.81 for the whole range against 0.96 above the limit.
 
 The caller may also fix the range [d_lo, d_hi]. Fewer than 3 points gives alpha = nan.
 
@@ -44,24 +49,30 @@ class FractalFit:
     points: int
 
 
-FITS = ("paper", "sizes", "even", "fragments")
+FITS = ("paper", "sizes", "even", "fragments", "crushable")
 POINTS_PER_DECADE = 20
 
 
 def fractal_dimension(diameters, fit: str = "paper", d_initial_min: float | None = None,
-                      d_lo: float | None = None, d_hi: float | None = None) -> FractalFit:
-    """alpha of N(D >= d) = k d^(-alpha); ``d_initial_min`` bounds the ``"fragments"`` fit."""
+                      d_lo: float | None = None, d_hi: float | None = None,
+                      d_limit: float | None = None) -> FractalFit:
+    """alpha of N(D >= d) = k d^(-alpha); ``d_initial_min`` bounds the ``"fragments"`` fit,
+    ``d_limit`` (the comminution limit [m]) the ``"crushable"`` one (nan without it)."""
     if fit not in FITS:
         raise ValueError(f"fit must be one of {FITS}")
     d = np.sort(np.asarray(diameters, float))
     if fit == "fragments":
         d_hi = d_initial_min if d_hi is None else d_hi
+    if fit == "crushable":
+        if d_limit is None or not len(d):
+            return FractalFit(np.nan, np.nan, np.nan, np.nan, np.nan, 0)
+        d_lo = d_limit if d_lo is None else max(d_lo, d_limit)
     d_lo = d[0] if d_lo is None else d_lo
     d_hi = d[-1] if d_hi is None else d_hi
     if fit == "even":
         n_points = max(3, int(np.ceil(POINTS_PER_DECADE * np.log10(d_hi / d_lo)))) if d_hi > d_lo else 0
         sizes = np.geomspace(d_lo, d_hi, n_points) if n_points else np.zeros(0)
-    elif fit == "paper":
+    elif fit in ("paper", "crushable"):
         sizes = d[(d >= d_lo) & (d <= d_hi)]
     else:
         sizes = np.unique(d[(d >= d_lo) & (d < d_hi if fit == "fragments" else d <= d_hi)])

@@ -47,7 +47,8 @@ def claim_numbers(a: dict) -> dict:
     after = loading & (s["stress_vertical"] > p_y) if np.isfinite(p_y) else np.zeros(len(loading), bool)
     last = {k: (s[k][-1] if k in s and len(s[k]) else np.nan)
             for k in ("fabric_deviator", "contacts", "normal_force_mean", "coordination_mean",
-                      "coordination_mode", "generation_max")}
+                      "coordination_mode", "generation_max", "alpha_crushable", "alpha_crushable_r2",
+                      "rattler_share", "coordination_mode_crushable")}
     return dict(compression_index=compression_index(s["stress_vertical"][loading],
                                                     s["void_ratio"][loading], p_y),
                 p_mean_after_yield_MPa=float(np.mean(s["p_mean"][after]) / 1e6) if after.any() else np.nan,
@@ -55,7 +56,12 @@ def claim_numbers(a: dict) -> dict:
                 anisotropy_final=last["fabric_deviator"], contacts_final=last["contacts"],
                 normal_force_mean_N=last["normal_force_mean"],
                 coordination_final=last["coordination_mean"],
-                coordination_peak=last["coordination_mode"], generation_max=last["generation_max"])
+                coordination_peak=last["coordination_mode"], generation_max=last["generation_max"],
+                # the same at the sizes that can still break (the comminution limit and up):
+                # what the pieces below it, piled up unbroken, do to alpha and to the PDF's peak
+                alpha_crushable=last["alpha_crushable"], alpha_crushable_r2=last["alpha_crushable_r2"],
+                rattler_share_final=last["rattler_share"],
+                coordination_peak_crushable=last["coordination_mode_crushable"])
 
 
 HEADLINE_NAMES = {
@@ -70,6 +76,9 @@ HEADLINE_NAMES = {
     "contacts_final": "contacts (final)", "normal_force_mean_N": "mean f_n (final) [N]",
     "coordination_final": "mean Z (final)", "coordination_peak": "PDF peak of Z (final)",
     "generation_max": "highest generation",
+    "alpha_crushable": "alpha of the crushable sizes (d >= comminution limit)",
+    "alpha_crushable_r2": "its r2", "rattler_share_final": "share of particles without contact (final)",
+    "coordination_peak_crushable": "PDF peak of Z, crushable sizes (final)",
 }
 
 

@@ -56,7 +56,9 @@ UNITS = {"id": "", "diameter": "m (of the mass: growing fragments at their final
          "p_mean": "Pa", "p_volume_weighted": "Pa", "fabric_1": "", "fabric_2": "",
          "fabric_3": "", "fabric_deviator": "", "coordination_mean": "", "particles": "",
          "coordination_mode": "", "contacts": "(particle-particle)", "normal_force_mean": "N",
-         "generation_max": "",
+         "generation_max": "", "alpha_crushable_r2": "",
+         "rattler_share": "(particles without a particle contact)",
+         "coordination_mode_crushable": "(particles at or above the comminution limit; -1: none)",
          "number": "", "number_percent": "%", "mass_percent": "%", "events": ""}
 
 
@@ -81,7 +83,8 @@ def _run_settings(run_dir: Path) -> dict:
     of pycrush.config, so that folders written by older versions stay readable)."""
     import tomllib
 
-    from ..schema import ConsolidationSection, MaterialSection, NumericsSection
+    from ..schema import (BreakageSection, ConsolidationSection, MaterialSection, NumericsSection,
+                          SpecimenSection)
     try:
         data = tomllib.loads((run_dir / "config.toml").read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -91,7 +94,10 @@ def _run_settings(run_dir: Path) -> dict:
         get("numerics", "density_scaling", NumericsSection.density_scaling)
     return dict(density=float(density),
                 consolidation_stress=1e3 * get("consolidation", "stress_kpa", ConsolidationSection.stress_kpa),
-                tolerance=get("consolidation", "tolerance", ConsolidationSection.tolerance))
+                tolerance=get("consolidation", "tolerance", ConsolidationSection.tolerance),
+                # the comminution limit [m]: smaller particles never break (breakage/hook.py)
+                d_limit=get("breakage", "comminution_limit", BreakageSection.comminution_limit) * 1e-3 *
+                get("specimen", "particle_diameter_min_mm", SpecimenSection.particle_diameter_min_mm))
 
 
 def mass_diameter(mass, density: float) -> np.ndarray:
@@ -104,7 +110,8 @@ def mass_diameter(mass, density: float) -> np.ndarray:
 SERIES = ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo", "alpha_d_hi", "alpha_points",
           "breakage_potential", "p_mean", "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
           "fabric_deviator", "coordination_mean", "coordination_mode", "contacts",
-          "normal_force_mean", "generation_max", "particles", *(f"alpha_{f}" for f in FITS))
+          "normal_force_mean", "generation_max", "particles", *(f"alpha_{f}" for f in FITS),
+          "alpha_crushable_r2", "rattler_share", "coordination_mode_crushable")
 
 
 def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "paper") -> Path:
@@ -128,7 +135,7 @@ def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "pa
     d_min0, d_max0 = float(d0.min()), float(d0.max())
     for k, (atoms_path, contacts_path) in enumerate(files):
         snaps.append(_analyse_snapshot(read_atom_dump(atoms_path), read_contacts(contacts_path),
-                                       density, d_min0, alpha_fit, series))
+                                       density, d_min0, alpha_fit, series, run_cfg["d_limit"]))
         prog.update((k + 1) / len(files), snapshot=f"{k + 1}/{len(files)}")
     series, tables = _run_tables(snaps, series, comp, events, run_cfg, d_max0)
     record, py_record = _record_curve(results, run_cfg)
@@ -199,13 +206,15 @@ def _open_run(run_dir: Path, results: Path):
     return read_table(results, "compression"), files, events
 
 
-def _analyse_snapshot(p, c, density: float, d_min0: float, alpha_fit: str, series: dict) -> dict:
+def _analyse_snapshot(p, c, density: float, d_min0: float, alpha_fit: str, series: dict,
+                      d_limit: float | None = None) -> dict:
     """One snapshot: its row of every series (appended to ``series``) and its per-particle,
-    per-contact and distribution arrays (returned)."""
+    per-contact and distribution arrays (returned). ``d_limit``: the comminution limit [m]."""
     d = mass_diameter(p.physical_mass, density)
-    fits = {f: fractal_dimension(d, f, d_initial_min=d_min0) for f in FITS}
+    fits = {f: fractal_dimension(d, f, d_initial_min=d_min0, d_limit=d_limit) for f in FITS}
     for f, other in fits.items():
         series[f"alpha_{f}"].append(other.alpha)
+    series["alpha_crushable_r2"].append(fits["crushable"].r2)
     fit = fits[alpha_fit]
     stress = mean_particle_stress(p, c)
     fab = fabric_of(c)
@@ -227,6 +236,12 @@ def _analyse_snapshot(p, c, density: float, d_min0: float, alpha_fit: str, serie
     series["fabric_deviator"].append(fab["deviator"])
     series["coordination_mean"].append(float(z.mean()))
     series["coordination_mode"].append(int(np.argmax(zpdf)) if len(zpdf) else 0)
+    # rattlers (no particle contact) and the most frequent Z of the particles that can still
+    # break: below the comminution limit pieces sit in the pores, half of them without contact
+    series["rattler_share"].append(float(np.mean(z == 0)) if len(z) else np.nan)
+    crushable = z[d >= d_limit] if d_limit is not None else z
+    series["coordination_mode_crushable"].append(int(np.argmax(np.bincount(crushable)))
+                                                 if len(crushable) else -1)
     pair = c.id2 >= 0
     series["contacts"].append(int(pair.sum()))
     series["normal_force_mean"].append(float(c.normal_force[pair].mean()) if pair.any() else np.nan)

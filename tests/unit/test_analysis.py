@@ -106,13 +106,20 @@ def test_claim_numbers_of_a_synthetic_run():
              series=dict(stress_vertical=s, void_ratio=e, p_mean=np.array([1, 2, 3, 4, 6, 8]) * 1e6,
                          fabric_deviator=np.array([0.1, 0.2]), contacts=np.array([10, 30]),
                          normal_force_mean=np.array([5.0, 2.0]), coordination_mean=np.array([4.0, 5.5]),
-                         coordination_mode=np.array([4, 6]), generation_max=np.array([0, 2])))
+                         coordination_mode=np.array([4, 6]), generation_max=np.array([0, 2]),
+                         alpha_crushable=np.array([1.5, 2.3]), alpha_crushable_r2=np.array([0.9, 0.96]),
+                         rattler_share=np.array([0.1, 0.3]), coordination_mode_crushable=np.array([5, 5])))
     c = claim_numbers(a)
     assert c["compression_index"] == pytest.approx(0.08 / np.log10(2))
     assert c["p_mean_after_yield_MPa"] == pytest.approx(6.0)      # 4, 6, 8 MPa: above p_y
     assert c["onset_stress_MPa"] == pytest.approx(1.5)
     assert (c["anisotropy_final"], c["contacts_final"], c["normal_force_mean_N"],
             c["coordination_peak"], c["generation_max"]) == (0.2, 30, 2.0, 6, 2)
+    assert (c["alpha_crushable"], c["alpha_crushable_r2"], c["rattler_share_final"],
+            c["coordination_peak_crushable"]) == (2.3, 0.96, 0.3, 5)
+    # an analysis written before these series existed: nan, not an error
+    del a["series"]["rattler_share"]
+    assert np.isnan(claim_numbers(a)["rattler_share_final"])
 
 
 def test_fabric_isotropic_and_vertical():
@@ -222,6 +229,24 @@ def test_the_fits_differ_in_their_points_and_range():
     assert abs(frag.alpha - paper.alpha) > 0.1
     with pytest.raises(ValueError, match="fit must be one of"):
         fractal_dimension(d, "median")
+
+
+def test_the_crushable_fit_sees_the_power_law_above_the_comminution_limit():
+    """A gradation that follows alpha = 2.5 down to the comminution limit and below it holds a
+    pile of unbroken pieces whose count barely grows (as in a 9-fragment paper-scale run):
+    the whole-range fit bends down with them, the fit of the crushable sizes does not."""
+    limit = 6.25e-4
+    above = _power_law_sample(2.5, 20000, limit, 100 * limit)      # truncation far above
+    # as many pieces again below the limit, their N(D > d) flat: all near two sizes
+    below = np.concatenate([np.full(12000, 1.0e-4), np.full(8000, 3.0e-4)])
+    d = np.concatenate([above, below])
+    crushable = fractal_dimension(d, "crushable", d_limit=limit)
+    assert abs(crushable.alpha - 2.5) < 0.03 and crushable.r2 > 0.99
+    assert crushable.d_lo == limit and crushable.points == len(above)
+    paper = fractal_dimension(d, "paper")
+    assert paper.alpha < 1.5 and paper.r2 < 0.95
+    # no comminution limit given: no crushable fit (nan), never the whole range silently
+    assert np.isnan(fractal_dimension(d, "crushable").alpha)
 
 
 def test_mass_diameter_is_the_size_of_the_mass():
