@@ -163,13 +163,24 @@ def _num(v) -> float:
         return np.nan
 
 
+def generation_mean_of(mass_percent: str) -> float:
+    """G = sum_g g m_g / 100 from a row's "mass % by generation" cell (nan if empty)."""
+    m = [float(v) for v in str(mass_percent).split()]
+    return float(np.dot(np.arange(len(m)), m) / np.sum(m)) if m else np.nan
+
+
 def claims_doc(rows: list[dict]) -> str:
     from pycrush.analysis.ensemble import CONFIDENCE, mean_se
     from pycrush.study import claims
     by_n: dict[int, list[dict]] = {}
     for r in rows:
-        by_n.setdefault(int(r["configuration"]), []).append(
-            {k: _num(v) for k, v in r.items() if k not in META})
+        h = {k: _num(v) for k, v in r.items() if k not in META}
+        # G from the generation table where the row predates the headline's G (transcribed
+        # rows: mass % to 0.1 %, so G to about 0.005), and B_r / G = <Delta> / B_p0
+        if not np.isfinite(h.get("generation_mean_final", np.nan)):
+            h["generation_mean_final"] = generation_mean_of(r.get("mass_percent_by_generation", ""))
+        h["relative_breakage_per_generation"] = h.get("relative_breakage", np.nan) / h["generation_mean_final"]
+        by_n.setdefault(int(r["configuration"]), []).append(h)
     order = sorted(by_n)
     lines = ["# The paper-scale study, run by run", "",
              f"Written by `benchmarks/paper_study.py claims` on {datetime.date.today().isoformat()} "
@@ -191,8 +202,11 @@ def claims_doc(rows: list[dict]) -> str:
             "stress_final_MPa", "anisotropy_final", "contacts_final", "normal_force_mean_N",
             "coordination_final", "coordination_peak", "generation_max", "returned",
             "alpha_crushable", "alpha_crushable_r2", "rattler_share_final",
-            "coordination_peak_crushable"]
+            "coordination_peak_crushable", "generation_mean_final", "size_reduction_final",
+            "relative_breakage_per_generation"]
     from pycrush.analysis.report import HEADLINE_NAMES
+    names = {**HEADLINE_NAMES,
+             "relative_breakage_per_generation": "B_r / G (= decades per breakage / B_p initial)"}
 
     def pm(values):
         m, se, n = mean_se(values)
@@ -203,7 +217,7 @@ def claims_doc(rows: list[dict]) -> str:
               "| quantity | " + " | ".join(f"{n} (n = {len(by_n[n])})" for n in order) + " |",
               "|---|" + "---|" * len(order)]
     for k in keys:
-        lines.append(f"| {HEADLINE_NAMES.get(k, k)} | "
+        lines.append(f"| {names.get(k, k)} | "
                      + " | ".join(pm([h.get(k, np.nan) for h in by_n[n]]) for n in order) + " |")
     lines += ["", "## Every run", "",
               "| configuration | seed | wall [min] | events | particles | B_r | alpha (range mm, r²) | "

@@ -120,12 +120,14 @@ def cmd_fragments(args) -> int:
         print(f"pycrush: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print("Fragment configurations (unit parent sphere; s = phi^(-1/3) restores its volume)")
-    print(f"{'name':<16}{'fragments':>10}{'phi':>10}{'s':>10}{'r_min':>10}{'s*r_min':>10}")
+    print("Delta: decades of size one breakage takes off its parent's mass (B_t = Delta x the "
+          "mass-weighted mean generation)")
+    print(f"{'name':<16}{'fragments':>10}{'phi':>10}{'s':>10}{'r_min':>10}{'s*r_min':>10}{'Delta':>10}")
     for c in configs:
         row = c.table_row()
         print(f"{row['name']:<16}{row['fragments']:>10d}{row['solid_fraction']:>10.5f}"
               f"{row['expansion_factor']:>10.5f}{row['radius_min']:>10.5f}"
-              f"{row['radius_min_expanded']:>10.5f}")
+              f"{row['radius_min_expanded']:>10.5f}{row['size_reduction']:>10.5f}")
     if args.plot:
         from .plotting.fragments import plot_configurations
         plot_configurations(configs, args.plot, expanded=args.expanded)

@@ -48,7 +48,8 @@ def claim_numbers(a: dict) -> dict:
     last = {k: (s[k][-1] if k in s and len(s[k]) else np.nan)
             for k in ("fabric_deviator", "contacts", "normal_force_mean", "coordination_mean",
                       "coordination_mode", "generation_max", "alpha_crushable", "alpha_crushable_r2",
-                      "rattler_share", "coordination_mode_crushable")}
+                      "rattler_share", "coordination_mode_crushable", "generation_mean",
+                      "size_reduction")}
     return dict(compression_index=compression_index(s["stress_vertical"][loading],
                                                     s["void_ratio"][loading], p_y),
                 p_mean_after_yield_MPa=float(np.mean(s["p_mean"][after]) / 1e6) if after.any() else np.nan,
@@ -61,7 +62,10 @@ def claim_numbers(a: dict) -> dict:
                 # what the pieces below it, piled up unbroken, do to alpha and to the PDF's peak
                 alpha_crushable=last["alpha_crushable"], alpha_crushable_r2=last["alpha_crushable_r2"],
                 rattler_share_final=last["rattler_share"],
-                coordination_peak_crushable=last["coordination_mode_crushable"])
+                coordination_peak_crushable=last["coordination_mode_crushable"],
+                # B_r = G <Delta> / B_p0 (analysis/breakage_index.py): how often, how much
+                generation_mean_final=last["generation_mean"],
+                size_reduction_final=last["size_reduction"])
 
 
 HEADLINE_NAMES = {
@@ -79,6 +83,8 @@ HEADLINE_NAMES = {
     "alpha_crushable": "alpha of the crushable sizes (d >= comminution limit)",
     "alpha_crushable_r2": "its r2", "rattler_share_final": "share of particles without contact (final)",
     "coordination_peak_crushable": "PDF peak of Z, crushable sizes (final)",
+    "generation_mean_final": "mass-weighted mean generation G (final)",
+    "size_reduction_final": "decades of size per breakage, B_t / G (final)",
 }
 
 

@@ -35,7 +35,7 @@ from ..io.contacts import read_contacts
 from ..io.dumps import read_atom_dump
 from ..io.store import read_table
 from ..progress import Progress
-from .breakage_index import breakage_potential, relative_breakage
+from .breakage_index import breakage_potential, mean_generation, relative_breakage, size_reduction
 from .compression import yield_stress
 from .distributions import coordination_numbers, coordination_pdf, force_pdf, rose
 from .fabric import fabric_of
@@ -59,6 +59,8 @@ UNITS = {"id": "", "diameter": "m (of the mass: growing fragments at their final
          "generation_max": "", "alpha_crushable_r2": "",
          "rattler_share": "(particles without a particle contact)",
          "coordination_mode_crushable": "(particles at or above the comminution limit; -1: none)",
+         "generation_mean": "(mass-weighted: the breakages the specimen's mass went through)",
+         "size_reduction": "decades of d per breakage (B_t / generation_mean)",
          "number": "", "number_percent": "%", "mass_percent": "%", "events": ""}
 
 
@@ -111,7 +113,7 @@ SERIES = ("alpha", "alpha_r2", "alpha_log10_k", "alpha_d_lo", "alpha_d_hi", "alp
           "breakage_potential", "p_mean", "p_volume_weighted", "fabric_1", "fabric_2", "fabric_3",
           "fabric_deviator", "coordination_mean", "coordination_mode", "contacts",
           "normal_force_mean", "generation_max", "particles", *(f"alpha_{f}" for f in FITS),
-          "alpha_crushable_r2", "rattler_share", "coordination_mode_crushable")
+          "alpha_crushable_r2", "rattler_share", "coordination_mode_crushable", "generation_mean")
 
 
 def analyze_run(run_dir: str | Path, progress: bool = True, alpha_fit: str = "paper") -> Path:
@@ -246,6 +248,7 @@ def _analyse_snapshot(p, c, density: float, d_min0: float, alpha_fit: str, serie
     series["contacts"].append(int(pair.sum()))
     series["normal_force_mean"].append(float(c.normal_force[pair].mean()) if pair.any() else np.nan)
     series["generation_max"].append(int(p.generation.max()) if len(p) else 0)
+    series["generation_mean"].append(mean_generation(p.generation, p.physical_mass) if len(p) else 0.0)
     series["particles"].append(len(p))
     return dict(
         particles=dict(id=p.id, diameter=d, diameter_current=2 * p.radius, mass=p.physical_mass,
@@ -264,6 +267,9 @@ def _run_tables(snaps, series, comp, events, run_cfg, d_max0):
     bp = np.array(series["breakage_potential"])
     series = {k: np.array(v) for k, v in series.items()}
     series["relative_breakage"] = np.array([relative_breakage(bp[0], b) for b in bp])
+    # B_r = G <Delta> / B_p0: how often the mass broke against how much a breakage took off
+    series["size_reduction"] = np.array([size_reduction(bp[0], b, g)
+                                         for b, g in zip(bp, series["generation_mean"])])
     for key in ("stress_vertical", "void_ratio", "displacement", "strain"):
         series[key] = np.asarray(comp[key][:n])
     d_smallest = min(float(np.min(s["particles"]["diameter"])) for s in snaps)

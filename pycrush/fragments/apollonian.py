@@ -89,11 +89,22 @@ class FragmentConfiguration:
     def radius_min(self) -> float:
         return float(self.radii.min())
 
+    @property
+    def size_reduction(self) -> float:
+        """Delta = sum_i w_i log10(1 / (s r_i)), w_i = (s r_i)^3 the fragments' mass shares:
+        the decades of size one breakage takes off its parent's mass, on average by mass,
+        the fragments grown back to the parent's mass. Hardin's breakage (B_t, the loss of
+        breakage potential) of a specimen broken with this pattern alone is exactly Delta
+        times the mass-weighted mean generation (pycrush/analysis/breakage_index.py)."""
+        d = self.radii * self.expansion_factor
+        return float(np.sum(d ** 3 * np.log10(1.0 / d)))
+
     def table_row(self) -> dict:
         return dict(name=self.name, fragments=self.count, solid_fraction=self.solid_fraction,
                     expansion_factor=self.expansion_factor, radius_min=self.radius_min,
                     radius_max=float(self.radii.max()),
-                    radius_min_expanded=self.radius_min * self.expansion_factor)
+                    radius_min_expanded=self.radius_min * self.expansion_factor,
+                    size_reduction=self.size_reduction)
 
 
 class _Packing:

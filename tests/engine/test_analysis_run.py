@@ -45,6 +45,29 @@ def test_analyze_is_idempotent_and_complete(breakage_run, tmp_path):
     assert first["attrs"]["events_total"] == len(breakage_run["events"]["step"])
 
 
+def test_the_runs_breakage_is_its_mean_generation_times_the_patterns_size_reduction(breakage_run):
+    """B_t = G Delta (analysis/breakage_index.py) holds exactly when every fragment carries its
+    share of its parent's mass and its generation: a check of the run's mass and generation
+    bookkeeping through LAMMPS, the dumps and the analysis (4 fragments, no piece below
+    Hardin's 0.074 mm: the comminution limit is 0.75 mm)."""
+    from pycrush.fragments import study_configuration
+    a = load_analysis(analyze_run(breakage_run["run_dir"], progress=False))
+    s = a["series"]
+    delta = study_configuration(4).size_reduction
+    assert delta == pytest.approx(np.log10(4) / 3, rel=1e-12)
+    b_t = s["breakage_potential"][0] - s["breakage_potential"]
+    assert s["generation_mean"][0] == 0 and s["generation_mean"][-1] > 0
+    # relative 1e-6: the dumps' masses are written to 8+ significant digits
+    np.testing.assert_allclose(b_t, s["generation_mean"] * delta, rtol=1e-6, atol=1e-9)
+    broke = s["generation_mean"] > 0
+    np.testing.assert_allclose(s["size_reduction"][broke], delta, rtol=1e-6)
+    assert np.isnan(s["size_reduction"][0])
+    from pycrush.analysis.report import claim_numbers
+    c = claim_numbers(a)
+    assert c["generation_mean_final"] == s["generation_mean"][-1]
+    assert c["size_reduction_final"] == pytest.approx(delta, rel=1e-6)
+
+
 def test_report_writes_figures_and_markdown(breakage_run, tiny_run, tmp_path):
     out = tmp_path / "report"
     assert main(["report", str(breakage_run["run_dir"]), str(tiny_run["run_dir"]), "--out",

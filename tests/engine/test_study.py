@@ -351,6 +351,12 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     for line in claims_rows:
         assert line in doc
     assert "| 4 | 1 |" in doc and "run folder (seed-1)" in doc
+    # G from the generation table (what transcribed rows have) is the analysis' G, to the
+    # table's 0.1 % of mass
+    for r in rows:
+        assert ps.generation_mean_of(r["mass_percent_by_generation"]) == pytest.approx(
+            float(r["generation_mean_final"]), abs=0.005)
+    assert "| mass-weighted mean generation G (final) |" in doc and "| B_r / G " in doc
     for r in rows:      # the loading's time in LAMMPS, a part of its wall time
         assert 0 < float(r["lammps_run_time_s"]) <= 60 * float(r["wall_time_min"]) + 3   # minutes to 0.1
     # the compact analyses keep what the figures draw, and draw the report's figures

@@ -309,3 +309,35 @@ def test_ensemble_mean_and_se_match_the_textbook_and_round_off_is_no_difference(
     b = mean_se([e + 2.2e-16, e, e])
     assert a[1] == 0.0 and b[1] == 0.0
     assert difference(a, b) == (0.0, 0.0, False)
+
+
+def test_breakage_is_how_often_times_how_much():
+    """Hardin's B_t of a specimen broken by a known sequence of events equals the
+    mass-weighted mean generation times the pattern's size reduction (exact, no piece below
+    0.074 mm), and the pattern's Delta is its mass-weighted decades of size lost."""
+    from pycrush.analysis.breakage_index import (breakage_potential, mean_generation,
+                                                 size_reduction)
+    from pycrush.fragments import study_configuration
+    cfg = study_configuration(9)
+    ratio = cfg.radii * cfg.expansion_factor                 # fragment d / parent d
+    share = ratio ** 3                                       # fragment mass / parent mass
+    assert share.sum() == pytest.approx(1.0, rel=1e-12)
+    assert cfg.size_reduction == pytest.approx(float(np.sum(share * -np.log10(ratio))))
+    assert study_configuration(4).size_reduction == pytest.approx(np.log10(4) / 3, rel=1e-12)
+    rng = np.random.default_rng(3)
+    d = list(rng.uniform(2.5e-3, 5e-3, 40))
+    m = [x ** 3 for x in d]
+    g = [0] * len(d)
+    bp0 = breakage_potential(d, m)
+    for _ in range(60):                                      # break pieces above 0.7 mm at random
+        big = [i for i, x in enumerate(d) if x > 0.7e-3]
+        i = big[rng.integers(len(big))]
+        di, mi, gi = d.pop(i), m.pop(i), g.pop(i)
+        d += list(di * ratio)
+        m += list(mi * share)
+        g += [gi + 1] * len(ratio)
+    assert min(d) > 0.074e-3
+    G = mean_generation(g, m)
+    assert bp0 - breakage_potential(d, m) == pytest.approx(G * cfg.size_reduction, rel=1e-10)
+    assert size_reduction(bp0, breakage_potential(d, m), G) == pytest.approx(cfg.size_reduction, rel=1e-10)
+    assert np.isnan(size_reduction(bp0, bp0, 0.0))

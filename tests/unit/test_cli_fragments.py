@@ -11,6 +11,8 @@ def test_fragments_table_and_plot(tmp_path, capsys):
                       ("apollonian-21", "0.57925"), ("apollonian-45", "0.64564")):
         line = next(l for l in out.splitlines() if l.startswith(name))
         assert phi in line
+    # Delta of 4 equal pieces: log10(4) / 3 decades
+    assert next(l for l in out.splitlines() if l.startswith("apollonian-4")).endswith("0.20069")
     assert png.stat().st_size > 20_000
 
 
