@@ -165,8 +165,9 @@ def _num(v) -> float:
 
 def generation_mean_of(mass_percent: str) -> float:
     """G = sum_g g m_g / 100 from a row's "mass % by generation" cell (nan if empty)."""
+    from pycrush.analysis.breakage_index import mean_generation
     m = [float(v) for v in str(mass_percent).split()]
-    return float(np.dot(np.arange(len(m)), m) / np.sum(m)) if m else np.nan
+    return mean_generation(np.arange(len(m)), m) if m else np.nan
 
 
 def claims_doc(rows: list[dict]) -> str:
