@@ -85,3 +85,51 @@ def compression_index(stress, void_ratio, p_y: float, min_points: int = 2) -> fl
     if above.sum() < min_points:
         return np.nan
     return float(-np.polyfit(np.log10(s[above]), e[above], 1)[0])
+
+
+EVENT_BINS = (0, 1, 5, 10, 20)    # lower edges of the classes of events in a record interval
+
+
+def stress_change_by_events(strain, stress, events, strain_from: float = 0.0,
+                            bins=EVENT_BINS) -> dict:
+    """How the plate stress changes over each interval of the dense compression record,
+    against the breakage events in that interval: what makes the e-log sigma curve
+    serrated after yield (the stress falls where a burst of breakage takes load-bearing
+    grains out, and rises again as the plates reload the specimen).
+
+    ``strain``, ``stress`` [Pa] and ``events`` (cumulative count) are the record's columns in
+    its order; intervals ending at or below ``strain_from`` are left out (e.g. the elastic
+    part before the first breakage). ``bins`` are the lower edges of the classes of events
+    per interval (the last class open above). Returns ``intervals``, ``drops`` (intervals
+    whose stress fell), ``drops_without_events``, ``correlation`` (Pearson, events per interval
+    against the relative stress change; nan with fewer than 3 intervals or no spread),
+    ``drop_median`` / ``drop_p90`` / ``drop_max`` (relative size of the falls, positive) and
+    ``classes``: one dict per class with ``events_lo``, ``events_hi`` (inclusive; None for the
+    open class), ``intervals``, ``mean_change`` (relative, mean over the intervals) and
+    ``drop_share``."""
+    eps = np.asarray(strain, float)
+    s = np.asarray(stress, float)
+    ev = np.asarray(events, float)
+    if not (len(eps) == len(s) == len(ev)):
+        raise ValueError(f"strain, stress and events differ in length ({len(eps)}, {len(s)}, "
+                         f"{len(ev)})")
+    keep = (eps[1:] > strain_from) & (s[:-1] > 0.0)
+    change = (np.diff(s) / np.where(s[:-1] > 0.0, s[:-1], 1.0))[keep]
+    per = np.diff(ev)[keep]
+    fell = change < 0.0
+    falls = -change[fell]
+    spread = len(per) >= 3 and per.std() > 0 and change.std() > 0
+    edges = list(bins)
+    classes = []
+    for i, lo in enumerate(edges):
+        hi = edges[i + 1] - 1 if i + 1 < len(edges) else None
+        m = (per >= lo) & ((per <= hi) if hi is not None else True)
+        classes.append({"events_lo": lo, "events_hi": hi, "intervals": int(m.sum()),
+                        "mean_change": float(change[m].mean()) if m.any() else np.nan,
+                        "drop_share": float(fell[m].mean()) if m.any() else np.nan})
+    pct = (lambda q: float(np.percentile(falls, q))) if len(falls) else (lambda q: np.nan)
+    return {"intervals": int(len(change)), "drops": int(fell.sum()),
+            "drops_without_events": int((fell & (per == 0)).sum()),
+            "correlation": float(np.corrcoef(per, change)[0, 1]) if spread else np.nan,
+            "drop_median": pct(50), "drop_p90": pct(90), "drop_max": pct(100),
+            "classes": classes}

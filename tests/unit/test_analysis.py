@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from pycrush.analysis.breakage_index import breakage_potential, relative_breakage
-from pycrush.analysis.compression import compression_index, yield_stress
+from pycrush.analysis.compression import compression_index, stress_change_by_events, yield_stress
 from pycrush.analysis.distributions import coordination_numbers, coordination_pdf, force_pdf, rose
 from pycrush.analysis.fabric import fabric_of, fabric_tensor
 from pycrush.analysis.fractal import einav_gradation, fractal_dimension
@@ -77,6 +77,65 @@ def test_yield_stress_of_a_bilinear_curve():
     # the compression index is the slope of the line after yield, not the mean slope
     assert compression_index(s, e, py) == pytest.approx(0.3, rel=1e-6)
     assert np.isnan(compression_index(s, e, 2e8))       # no point above p_y
+
+
+def test_stress_change_by_events_of_a_built_record():
+    # 10 intervals before the first breakage (strain <= 0.1, left out), then 12 after it:
+    # the stress rises by 2 % in the quiet intervals and falls by 5 % in the 4 with 25 events
+    # each, by 1 % in the 2 with 7 events; 2 intervals with 1 event rise by 2 %
+    strain = np.linspace(0.0, 0.22, 23)
+    per = [0] * 10 + [0, 25, 1, 0, 7, 25, 0, 1, 25, 7, 0, 25]
+    factor = [1.02] * 10 + [{0: 1.02, 1: 1.02, 7: 0.99, 25: 0.95}[k] for k in per[10:]]
+    stress = 1e6 * np.cumprod([1.0] + factor)
+    events = np.cumsum([0] + per)
+    got = stress_change_by_events(strain, stress, events, strain_from=0.1)
+    assert got["intervals"] == 12
+    assert got["drops"] == 6 and got["drops_without_events"] == 0
+    # the falls: 0.01, 0.01, 0.05, 0.05, 0.05, 0.05
+    assert got["drop_median"] == pytest.approx(0.05) and got["drop_max"] == pytest.approx(0.05)
+    assert got["correlation"] < -0.9
+    by = {c["events_lo"]: c for c in got["classes"]}
+    assert by[0]["intervals"] == 4 and by[0]["mean_change"] == pytest.approx(0.02)
+    assert by[0]["drop_share"] == 0.0
+    assert by[1]["intervals"] == 2 and by[1]["events_hi"] == 4
+    assert by[5]["intervals"] == 2 and by[5]["mean_change"] == pytest.approx(-0.01)
+    assert by[10]["intervals"] == 0 and np.isnan(by[10]["mean_change"])
+    assert by[20]["intervals"] == 4 and by[20]["events_hi"] is None
+    assert by[20]["mean_change"] == pytest.approx(-0.05) and by[20]["drop_share"] == 1.0
+    # all intervals: the 10 quiet ones before the breakage join class 0
+    assert stress_change_by_events(strain, stress, events)["classes"][0]["intervals"] == 14
+    with pytest.raises(ValueError, match="differ in length"):
+        stress_change_by_events(strain[:-1], stress, events)
+
+
+def test_curve_serration_benchmark_reads_a_run_folder(root, tmp_path, capsys):
+    """benchmarks/curve_serration.py on a run folder's record (results.h5), from the
+    interval of the first breakage on: the built record above, 10 quiet intervals first."""
+    import importlib.util
+
+    import h5py
+    spec = importlib.util.spec_from_file_location("_curve_serration",
+                                                  root / "benchmarks" / "curve_serration.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run = tmp_path / "runs" / "configuration-9" / "seed-1"
+    run.mkdir(parents=True)
+    (run / "config.toml").write_text("")
+    per = [0] * 10 + [0, 25, 1, 0, 7, 25, 0, 1, 25, 7, 0, 25]
+    factor = [1.02] * 10 + [{0: 1.02, 1: 1.02, 7: 0.99, 25: 0.95}[k] for k in per[10:]]
+    with h5py.File(run / "results.h5", "w") as h5:
+        g = h5.create_group("record")
+        g["strain"] = np.linspace(0.0, 0.22, 23)
+        g["stress_vertical"] = 1e6 * np.cumprod([1.0] + factor)
+        g["events"] = np.cumsum([0] + per)
+        g["particles"] = 100 + 3 * g["events"][()]
+    assert module.main([str(run)]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1].split(" | ")
+    # the first event is in interval 12: intervals 12-22 count (the quiet 11th does not)
+    assert row[0] == "| configuration-9/seed-1" and row[1] == "100 -> 448"
+    assert row[2:5] == ["11", "6", "0"]
+    assert row[6] == "5.00 / 5.00 / 5.00 %"
+    assert row[7].startswith("+2.00 %, 0.00 (n 3)")
 
 
 def test_yield_stress_of_a_dense_record_with_stress_drops():
