@@ -224,12 +224,17 @@ def claims_doc(rows: list[dict]) -> str:
               "| configuration | seed | wall [min] | events | particles | B_r | alpha (range mm, r²) | "
               "p_y [MPa] | mass % by generation | source | code | machine |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    def num(r, key, fmt):
+        # the table keeps full precision; the page shows what the numbers resolve
+        v = r.get(key)
+        return "–" if v in (None, "") else format(float(v), fmt)
+
     for r in sorted(rows, key=lambda r: (int(r["configuration"]), int(r["breakage_seed"]))):
         lines.append("| " + " | ".join([
-            r["configuration"], r["breakage_seed"], r.get("wall_time_min") or "–",
-            r.get("events", ""), r.get("particles", ""), r.get("relative_breakage", ""),
-            f"{r.get('alpha', '')} ({r.get('alpha_range_mm', '')}, {r.get('alpha_r2', '')})",
-            r.get("p_y_MPa", ""), r.get("mass_percent_by_generation", ""), r["source"],
+            r["configuration"], r["breakage_seed"], num(r, "wall_time_min", ".1f"),
+            num(r, "events", ".0f"), num(r, "particles", ".0f"), num(r, "relative_breakage", ".4f"),
+            f"{num(r, 'alpha', '.3f')} ({r.get('alpha_range_mm', '')}, {num(r, 'alpha_r2', '.3f')})",
+            num(r, "p_y_MPa", ".2f"), r.get("mass_percent_by_generation", ""), r["source"],
             r.get("code", ""), r.get("machine", "")]) + " |")
     return "\n".join(lines) + "\n"
 

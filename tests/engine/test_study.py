@@ -351,6 +351,10 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     for line in claims_rows:
         assert line in doc
     assert "| 4 | 1 |" in doc and "run folder (seed-1)" in doc
+    # every run's row shows numbers to what they resolve, not the table's full precision
+    every = [l for l in doc.split("## Every run")[1].splitlines() if l.startswith("| 4 | 1 |")]
+    cells = every[0].split(" | ")
+    assert cells[3] == str(int(float(rows[0]["events"]))) and cells[5] == f"{float(rows[0]['relative_breakage']):.4f}"
     # G from the generation table (what transcribed rows have) is the analysis' G, to the
     # table's 0.1 % of mass
     for r in rows:
