@@ -171,7 +171,7 @@ def generation_mean_of(mass_percent: str) -> float:
 
 
 def claims_doc(rows: list[dict]) -> str:
-    from pycrush.analysis.ensemble import CONFIDENCE, mean_se
+    from pycrush.analysis.ensemble import CONFIDENCE, mean_se, mean_se_text
     from pycrush.study import claims
     by_n: dict[int, list[dict]] = {}
     for r in rows:
@@ -211,9 +211,7 @@ def claims_doc(rows: list[dict]) -> str:
 
     def pm(values):
         m, se, n = mean_se(values)
-        if not np.isfinite(m):
-            return "–"
-        return f"{m:.4g} ± {se:.2g}" if n > 1 and np.isfinite(se) else f"{m:.4g}"
+        return mean_se_text(m, se if n > 1 else np.nan)
     lines += ["## Means ± standard errors per configuration", "",
               "| quantity | " + " | ".join(f"{n} (n = {len(by_n[n])})" for n in order) + " |",
               "|---|" + "---|" * len(order)]

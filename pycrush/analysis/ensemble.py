@@ -23,6 +23,20 @@ ROUND_OFF = 1e-12      # relative: far above float64 sums of a few thousand term
 CONFIDENCE = 0.95      # of a "resolved" difference (Welch's t, two-sided)
 
 
+def mean_se_text(m: float, se: float, single: str = "") -> str:
+    """A mean and its standard error as a table shows them: 4 significant digits and 2 for
+    the error, but counts of a thousand and more whole, with thousands separators
+    ("6,171 ± 244", not "6171 ± 2.4e+02"); ``single`` follows a mean without an error (one
+    run). "–" for no value."""
+    if not np.isfinite(m):
+        return "–"
+    big = abs(m) >= 1000.0
+    text = f"{m:,.0f}" if big else f"{m:.4g}"
+    if not np.isfinite(se):
+        return text + single
+    return text + " ± " + (f"{se:,.0f}" if big and se >= 10.0 else f"{se:.2g}")
+
+
 def mean_se(values) -> tuple[float, float, int]:
     """(mean, standard error, n) of the finite values."""
     v = np.asarray([x for x in values if x is not None], float)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.ensemble import CONFIDENCE, mean_se, paired, welch
+from ..analysis.ensemble import CONFIDENCE, mean_se, mean_se_text, paired, welch
 
 # (headline key, claimed direction with more fragments, the claim in the paper's words)
 CLAIMS = (
@@ -102,10 +102,7 @@ def evaluate(runs: dict[int, list[dict]], seeds: dict[int, list[int]] | None = N
 def claims_table(rows: list[dict], fragments: list[int]) -> str:
     """Markdown table of :func:`evaluate`'s rows."""
     def pm(t):
-        m, se = t[0], t[1]
-        if not np.isfinite(m):
-            return "–"
-        return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g}"
+        return mean_se_text(t[0], t[1])
     head = (["claim (more fragments per breakage:)"] + [f"{n} fragments" for n in fragments] +
             [f"change {fragments[0]} → {fragments[-1]}", "p", "test", "monotonic",
              f"verdict ({100 * CONFIDENCE:.0f} %)"])

@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..analysis.ensemble import CONFIDENCE, curve_mean_se, difference, mean_se, paired
+from ..analysis.ensemble import CONFIDENCE, curve_mean_se, difference, mean_se, mean_se_text, paired
 from ..analysis.report import HEADLINE_NAMES, _table, headline
 from ..analysis.run import analyze_run, load_analysis
 from ..io.atomic import atomic_path
@@ -30,9 +30,7 @@ SERIES = ("stress_vertical", "void_ratio", "relative_breakage", "alpha", "p_mean
 
 def _pm(t) -> str:
     m, se, n = t
-    if not np.isfinite(m):
-        return "–"
-    return f"{m:.4g} ± {se:.2g}" if np.isfinite(se) else f"{m:.4g} (n = 1)"
+    return mean_se_text(m, se, single=" (n = 1)")
 
 
 def study_figures(analyses: dict[str, list[dict]], out: Path) -> list[Path]:

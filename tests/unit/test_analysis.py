@@ -400,3 +400,15 @@ def test_breakage_is_how_often_times_how_much():
     assert bp0 - breakage_potential(d, m) == pytest.approx(G * cfg.size_reduction, rel=1e-10)
     assert size_reduction(bp0, breakage_potential(d, m), G) == pytest.approx(cfg.size_reduction, rel=1e-10)
     assert np.isnan(size_reduction(bp0, bp0, 0.0))
+
+
+def test_mean_se_text_writes_counts_whole():
+    from pycrush.analysis.ensemble import mean_se_text
+    assert mean_se_text(6171.0, 244.3) == "6,171 ± 244"
+    assert mean_se_text(19358.0, 732.0) == "19,358 ± 732"
+    assert mean_se_text(51850.0, 1650.0) == "51,850 ± 1,650"
+    assert mean_se_text(1478.0, float("nan")) == "1,478"
+    assert mean_se_text(1200.0, 0.5) == "1,200 ± 0.5"
+    assert mean_se_text(0.13896, 0.0040) == "0.139 ± 0.004"
+    assert mean_se_text(22.76, float("nan"), single=" (n = 1)") == "22.76 (n = 1)"
+    assert mean_se_text(float("nan"), 1.0) == "–"
