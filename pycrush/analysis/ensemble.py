@@ -23,15 +23,17 @@ ROUND_OFF = 1e-12      # relative: far above float64 sums of a few thousand term
 CONFIDENCE = 0.95      # of a "resolved" difference (Welch's t, two-sided)
 
 
-def mean_se_text(m: float, se: float, single: str = "") -> str:
+def mean_se_text(m: float, se: float, single: str = "", signed: bool = False) -> str:
     """A mean and its standard error as a table shows them: 4 significant digits and 2 for
     the error, but counts of a thousand and more whole, with thousands separators
     ("6,171 ± 244", not "6171 ± 2.4e+02"); ``single`` follows a mean without an error (one
-    run). "–" for no value."""
+    run). ``signed``: a difference, with its sign and 3 significant digits. "–" for no
+    value."""
     if not np.isfinite(m):
         return "–"
     big = abs(m) >= 1000.0
-    text = f"{m:,.0f}" if big else f"{m:.4g}"
+    text = (f"{m:+,.0f}" if signed else f"{m:,.0f}") if big else \
+        (f"{m:+.3g}" if signed else f"{m:.4g}")
     if not np.isfinite(se):
         return text + single
     return text + " ± " + (f"{se:,.0f}" if big and se >= 10.0 else f"{se:.2g}")

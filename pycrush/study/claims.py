@@ -109,7 +109,7 @@ def claims_table(rows: list[dict], fragments: list[int]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         d, se = r["change"]
-        change = "–" if not np.isfinite(d) else (f"{d:+.3g} ± {se:.2g}" if np.isfinite(se) else f"{d:+.3g}")
+        change = mean_se_text(d, se, signed=True)
         p = r.get("p", np.nan)
         lines.append("| " + " | ".join([r["claim"]] + [pm(r["values"][n]) for n in fragments] +
                                        [change, "–" if not np.isfinite(p) else f"{p:.2g}",

@@ -186,7 +186,7 @@ def neighbour_differences(variants: list[str], ens: dict, keys: list[str],
                 w = paired([va[s] for s in common], [vb[s] for s in common])
                 d, se, resolved = w["d"], w["se"], w["resolved"]
             cells.append("–" if not np.isfinite(d) else
-                         f"{d:+.3g} ± {se:.2g}" + (" **resolved**" if resolved else ""))
+                         mean_se_text(d, se, signed=True) + (" **resolved**" if resolved else ""))
         rows.append([f"{b} − {a}"] + cells)
     return rows
 

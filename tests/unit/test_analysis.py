@@ -412,3 +412,6 @@ def test_mean_se_text_writes_counts_whole():
     assert mean_se_text(0.13896, 0.0040) == "0.139 ± 0.004"
     assert mean_se_text(22.76, float("nan"), single=" (n = 1)") == "22.76 (n = 1)"
     assert mean_se_text(float("nan"), 1.0) == "–"
+    assert mean_se_text(-4693.0, 250.0, signed=True) == "-4,693 ± 250"
+    assert mean_se_text(-0.0191, 0.0041, signed=True) == "-0.0191 ± 0.0041"
+    assert mean_se_text(0.0665, float("nan"), signed=True) == "+0.0665"
