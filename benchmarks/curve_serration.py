@@ -9,7 +9,7 @@ strain ``--from-strain``), how many of them the stress fell in, how many of thos
 the correlation of events per interval with the relative stress change, the size of the
 falls, and per class of events in an interval (0, 1-4, 5-9, 10-19, 20 and more) the mean
 change and the share of falls (pycrush.analysis.compression.stress_change_by_events). Reads
-results.h5 only; nothing is run. With ``--doc NAME`` the table goes to docs/NAME.md with the
+results.h5 only; nothing is run. With ``--doc NAME`` the table goes to docs/<NAME>.md with the
 date; docs/method.md ("The compression curve after yield") explains it.
 """
 from __future__ import annotations
