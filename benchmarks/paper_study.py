@@ -197,7 +197,11 @@ def claims_doc(rows: list[dict]) -> str:
                   f"As the study report checks them: the change from {order[0]} to {order[-1]} "
                   f"fragments, Welch's two-sided t-test at {100 * CONFIDENCE:.0f} % (a "
                   "configuration with one run has no standard error: its verdict is the sign "
-                  "alone, marked so).", "", claims.claims_table(table_rows, order), ""]
+                  "alone, marked so). The trend verdict needs no standard error: Jonckheere-"
+                  "Terpstra's test of the order through every configuration on every run, "
+                  "exact and two-sided (pycrush.analysis.ensemble.trend); with n runs its "
+                  "smallest possible p is 2 over the number of ways to share them out among "
+                  "the configurations.", "", claims.claims_table(table_rows, order), ""]
     keys = ["alpha", "alpha_r2", "relative_breakage", "p_y_MPa", "onset_stress_MPa",
             "compression_index", "p_mean_after_yield_MPa", "events", "particles",
             "stress_final_MPa", "anisotropy_final", "contacts_final", "normal_force_mean_N",

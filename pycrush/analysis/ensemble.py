@@ -11,6 +11,16 @@ nu = se_d^4 / (se_a^4 / (n_a - 1) + se_b^4 / (n_b - 1)), resolved when the two-s
 Curves (one value per snapshot, snapshots at the same displacement in every run) are
 averaged snapshot by snapshot.
 
+A trend through ordered variants (the fragment configurations 4 < 9 < 21 < 45) is tested on
+every run at once by :func:`trend`: Jonckheere-Terpstra's statistic
+S = sum over variant pairs k < l of sum_{i in k, j in l} sign(x_j - x_i), its two-sided p the
+share of all assignments of the observed values to the variants (their sizes kept) whose
+|S| is at least the observed one, exact where there are at most EXACT_LIMIT assignments,
+else from PERMUTATIONS random ones (seeded: the same p every time). It needs no standard
+error per variant, so a variant with one run counts, and it assumes no shape of the trend,
+only its order. Where run N of every variant shares a specimen (blocks), Page's L test of
+scipy ranks within each specimen instead.
+
 Values that agree to round-off (a void ratio every run starts from, summed in another order)
 are equal: a spread or a difference below ROUND_OFF x the magnitude counts as zero, so that
 it is never reported as a resolved difference.
@@ -21,6 +31,8 @@ import numpy as np
 
 ROUND_OFF = 1e-12      # relative: far above float64 sums of a few thousand terms (~1e-13)
 CONFIDENCE = 0.95      # of a "resolved" difference (Welch's t, two-sided)
+EXACT_LIMIT = 200_000  # trend: enumerate every assignment up to this many (8 runs: <= 40,320)
+PERMUTATIONS = 20_000  # trend: random assignments beyond it (p to about +-0.003 at 0.05)
 
 
 def mean_se_text(m: float, se: float, single: str = "", signed: bool = False) -> str:
@@ -120,3 +132,91 @@ def curve_mean_se(curves) -> tuple[np.ndarray, np.ndarray]:
     c = np.array([c[:n] for c in curves])
     se = c.std(axis=0, ddof=1) / np.sqrt(len(c)) if len(c) > 1 else np.full(n, np.nan)
     return c.mean(axis=0), se
+
+
+def _jt_statistic(x: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Centred Jonckheere-Terpstra S of each row of ``labels`` (assignments of the runs to
+    ordered variants 0, 1, ...): sum over run pairs with label_i < label_j of
+    sign(x_j - x_i), values equal to round-off counted as ties."""
+    diff = x[None, :] - x[:, None]                          # [i, j] = x_j - x_i
+    sign = np.where(np.abs(diff) <= ROUND_OFF * np.abs(x).max(), 0.0, np.sign(diff))
+    out = np.empty(len(labels))
+    for lo in range(0, len(labels), 2000):
+        g = labels[lo:lo + 2000]
+        out[lo:lo + 2000] = ((g[:, :, None] < g[:, None, :]) * sign).sum(axis=(1, 2))
+    return out
+
+
+def _assignments(sizes: list[int]) -> np.ndarray:
+    """Every distinct assignment of sum(sizes) positions to variants of these sizes."""
+    from itertools import combinations
+    n = sum(sizes)
+    rows = [np.full(n, -1)]
+    for k, size in enumerate(sizes):
+        grown = []
+        for r in rows:
+            free = np.flatnonzero(r < 0)
+            for pick in combinations(free, size):
+                g = r.copy()
+                g[list(pick)] = k
+                grown.append(g)
+        rows = grown
+    return np.array(rows)
+
+
+def trend(groups, confidence: float = CONFIDENCE, blocks=None) -> dict:
+    """Two-sided test of a monotonic trend through ordered variants, on every run.
+
+    ``groups``: one sequence of values per variant, in the variants' order (non-finite
+    values left out; variants left with none are dropped). Returns S (Jonckheere-Terpstra,
+    centred: > 0 rising), direction (+1, -1 or 0), p, method ("exact", "permutations" or
+    "Page") and resolved (p < 1 - confidence). Fewer than two variants or three runs: p nan.
+    ``blocks``: for each variant the block (specimen) of each value; where every variant has
+    a value in at least two common blocks, Page's L test (scipy.stats.page_trend_test, on
+    those blocks, two-sided: twice the smaller one-sided p) is used instead, since a
+    specimen's level, common to its block, would otherwise count as scatter (with blocks but
+    fewer than three variants or two common blocks: p nan, the paired test is the one)."""
+    from math import factorial
+    keep = []
+    for k, g in enumerate(groups):
+        v = np.asarray([np.nan if x is None else x for x in g], float)
+        ok = np.isfinite(v)
+        if ok.any():
+            b = None if blocks is None else np.asarray(blocks[k])[ok]
+            keep.append((v[ok], b))
+    out = dict(S=np.nan, direction=0, p=np.nan, method="–", resolved=False)
+    if len(keep) < 2 or sum(len(v) for v, _ in keep) < 3:
+        return out
+    if blocks is not None:
+        common = sorted(set.intersection(*[set(b.tolist()) for _, b in keep]))
+        if len(common) < 2 or len(keep) < 3:
+            return out                  # Page's L needs two blocks and three variants
+        from scipy import stats
+        data = np.array([[v[list(b).index(c)] for v, b in keep] for c in common])
+        up = stats.page_trend_test(data).pvalue
+        down = stats.page_trend_test(data[:, ::-1]).pvalue
+        scale = np.abs(data).max()
+        flat = np.ptp(data, axis=1).max() <= ROUND_OFF * scale if scale else True
+        p = 1.0 if flat else float(min(1.0, 2 * min(up, down)))
+        direction = 0 if flat else (1 if up < down else -1)
+        out.update(S=np.nan, direction=direction, p=p, method="Page",
+                   resolved=bool(p < 1 - confidence))
+        return out
+    x = np.concatenate([v for v, _ in keep])
+    sizes = [len(v) for v, _ in keep]
+    observed = np.repeat(np.arange(len(sizes)), sizes)
+    s_obs = float(_jt_statistic(x, observed[None, :])[0])
+    count = factorial(len(x))
+    for size in sizes:
+        count //= factorial(size)
+    if count <= EXACT_LIMIT:
+        null, method = _jt_statistic(x, _assignments(sizes)), "exact"
+        p = float(np.mean(np.abs(null) >= abs(s_obs) - 1e-9))
+    else:
+        rng = np.random.default_rng(0)
+        perms = np.array([rng.permutation(observed) for _ in range(PERMUTATIONS)])
+        null, method = _jt_statistic(x, perms), "permutations"
+        p = float((1 + np.sum(np.abs(null) >= abs(s_obs) - 1e-9)) / (1 + PERMUTATIONS))
+    out.update(S=s_obs, direction=int(np.sign(s_obs)), p=min(p, 1.0), method=method,
+               resolved=bool(p < 1 - confidence))
+    return out

@@ -12,7 +12,10 @@ fragments, d = m(45) - m(4) with se_d = sqrt(se_4^2 + se_45^2), is
 - **not resolved** otherwise (the seeds scatter more than the configurations differ),
 
 and whether the means change monotonically through the four configurations is reported
-with it. Where every seed prepared its own specimen (``[study].specimen = "per_seed"``), seed
+with it. Beside it, the trend through all four configurations on every run (Jonckheere-
+Terpstra, exact, two-sided, 95 %: pycrush.analysis.ensemble.trend) gives a second verdict
+that needs no standard error per configuration: it decides where one configuration has a
+single run, and uses the middle configurations' runs too. Where every seed prepared its own specimen (``[study].specimen = "per_seed"``), seed
 N of each configuration compresses the same specimen, so the change is taken seed by seed
 (a paired t-test, ``pycrush.analysis.ensemble.paired``): the specimen-to-specimen scatter,
 common to both ends, cancels (docs/paper-comparison.md measures it at 1.9x the seeds' in
@@ -24,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.ensemble import CONFIDENCE, mean_se, mean_se_text, paired, welch
+from ..analysis.ensemble import CONFIDENCE, mean_se, mean_se_text, paired, trend, welch
 
 # (headline key, claimed direction with more fragments, the claim in the paper's words)
 CLAIMS = (
@@ -62,11 +65,23 @@ def _verdict(direction: str, d: float, resolved: bool, one_seed: bool) -> str:
     return "held" if np.sign(d) == sign else "contradicted"
 
 
+def _trend_verdict(direction: str, t: dict) -> str:
+    if not np.isfinite(t["p"]):
+        return "not defined"
+    if not t["resolved"]:
+        return "not resolved"
+    sign = {"increases": 1, "decreases": -1, "shifts": 0}[direction]
+    return "held" if sign == 0 or t["direction"] == sign else "contradicted"
+
+
 def evaluate(runs: dict[int, list[dict]], seeds: dict[int, list[int]] | None = None) -> list[dict]:
     """``runs``: {fragments per breakage: [headline dict of each seed]}; ``seeds`` (the seed
     of each of those runs, same order) when seed N's runs share a specimen: the change is then
-    tested seed by seed. One row per claim: claim, key, direction, per-configuration (mean,
-    se, n), change (d, se), p (two-sided), test ("Welch" or "paired"), monotonic, verdict."""
+    tested seed by seed (and the trend by Page's test, seeds as blocks). One row per claim:
+    claim, key, direction, per-configuration (mean, se, n), change (d, se), p (two-sided),
+    test ("Welch" or "paired"), monotonic, verdict, and the trend through every
+    configuration on every run: trend (pycrush.analysis.ensemble.trend's dict),
+    trend_verdict."""
     order = sorted(runs)
     rows = []
     for key, direction, text in CLAIMS:
@@ -74,7 +89,7 @@ def evaluate(runs: dict[int, list[dict]], seeds: dict[int, list[int]] | None = N
         row = dict(claim=text, key=key, direction=direction, values=ens)
         if direction == "at most 3":
             highest = max((h.get(key, np.nan) for n in order for h in runs[n]), default=np.nan)
-            row.update(change=(np.nan, np.nan), monotonic="–",
+            row.update(change=(np.nan, np.nan), monotonic="–", trend_verdict="–",
                        verdict="not defined" if not np.isfinite(highest) else
                        ("held" if highest <= 3 else f"not held (generation {int(highest)} reached)"))
             rows.append(row)
@@ -93,8 +108,11 @@ def evaluate(runs: dict[int, list[dict]], seeds: dict[int, list[int]] | None = N
         monotonic = ("–" if len(order) < 3 or not np.all(np.isfinite(means)) else
                      "yes" if (np.all(steps > 0) or np.all(steps < 0)) else "no")
         one_seed = min(ens[n][2] for n in order) < 2
+        t = trend([[h.get(key, np.nan) for h in runs[n]] for n in order],
+                  blocks=None if seeds is None else [seeds[n] for n in order])
         row.update(change=(float(d), se), p=w["p"], test=test, monotonic=monotonic,
-                   verdict=_verdict(direction, d, w["resolved"], one_seed))
+                   verdict=_verdict(direction, d, w["resolved"], one_seed),
+                   trend=t, trend_verdict=_trend_verdict(direction, t))
         rows.append(row)
     return rows
 
@@ -105,13 +123,18 @@ def claims_table(rows: list[dict], fragments: list[int]) -> str:
         return mean_se_text(t[0], t[1])
     head = (["claim (more fragments per breakage:)"] + [f"{n} fragments" for n in fragments] +
             [f"change {fragments[0]} → {fragments[-1]}", "p", "test", "monotonic",
-             f"verdict ({100 * CONFIDENCE:.0f} %)"])
+             f"verdict ({100 * CONFIDENCE:.0f} %)", "trend p (all runs)",
+             f"trend verdict ({100 * CONFIDENCE:.0f} %)"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         d, se = r["change"]
         change = mean_se_text(d, se, signed=True)
         p = r.get("p", np.nan)
+        t = r.get("trend", {})
+        tp = t.get("p", np.nan)
+        trend_p = "–" if not np.isfinite(tp) else f"{tp:.2g} ({t['method']})"
         lines.append("| " + " | ".join([r["claim"]] + [pm(r["values"][n]) for n in fragments] +
                                        [change, "–" if not np.isfinite(p) else f"{p:.2g}",
-                                        r.get("test", "–"), r["monotonic"], r["verdict"]]) + " |")
+                                        r.get("test", "–"), r["monotonic"], r["verdict"],
+                                        trend_p, r.get("trend_verdict", "–")]) + " |")
     return "\n".join(lines)

@@ -211,7 +211,10 @@ def claims_section(plan: StudyPlan, heads: dict) -> list[str]:
             f"claimed / the other way and Welch's t-test resolves it at {100 * CONFIDENCE:.0f} % "
             "confidence (p below; pycrush/study/claims.py)"
             + ("; every seed has its own specimen, shared by the configurations, so the change "
-               "is tested seed by seed (paired t-test)." if per_seed else "."),
+               "is tested seed by seed (paired t-test)." if per_seed else ".")
+            + " The trend verdict tests the order through every configuration on every run "
+              "(Jonckheere-Terpstra, exact or from 20,000 permutations, two-sided"
+            + ("; Page's test with the specimens as blocks)." if per_seed else ")."),
             "", claims.claims_table(rows, order), ""]
 
 

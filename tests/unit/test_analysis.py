@@ -355,6 +355,58 @@ def test_paired_test_matches_scipy_and_removes_what_the_pairs_share():
     assert not paired([1.0], [2.0])["resolved"] and np.isnan(paired([1.0], [2.0])["p"])
 
 
+def test_trend_is_kendalls_exact_test_for_single_runs_and_counts_assignments_for_groups():
+    """One run per variant: Jonckheere-Terpstra's S is Kendall's S of value against order
+    and the exact p is scipy's exact Kendall p. Runs grouped (2, 2, 2, 1), all in order:
+    only the observed assignment (and its mirror for |S|) of the 630 reaches |S|, p = 2/630.
+    Beyond EXACT_LIMIT the permutation p agrees with the exact one within its noise."""
+    from scipy import stats
+    import pycrush.analysis.ensemble as ens
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        x = rng.normal(size=6) + 0.4 * np.arange(6)
+        t = ens.trend([[v] for v in x])
+        ref = stats.kendalltau(np.arange(6), x, method="exact")
+        assert t["method"] == "exact" and t["S"] == pytest.approx(15 * ref.statistic)
+        assert t["p"] == pytest.approx(ref.pvalue, rel=1e-12)
+    up = ens.trend([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0]])
+    assert up["p"] == pytest.approx(2 / 630) and up["direction"] == 1 and up["resolved"]
+    down = ens.trend([[7.0, 6.0], [5.0, 4.0], [3.0, 2.0], [1.0]])
+    assert down["p"] == pytest.approx(2 / 630) and down["direction"] == -1
+    # ties and round-off: equal everywhere is no trend; a missing run is left out
+    flat = ens.trend([[1.0, 1.0 + 1e-15], [1.0, 1.0], [1.0, np.nan]])
+    assert flat["p"] == 1.0 and flat["direction"] == 0 and not flat["resolved"]
+    assert np.isnan(ens.trend([[1.0], [2.0]])["p"])              # two runs: nothing to test
+    groups = [list(rng.normal(size=2) + 0.5 * k) for k in range(4)]
+    exact = ens.trend(groups)
+    limit = ens.EXACT_LIMIT
+    try:
+        ens.EXACT_LIMIT = 100
+        sampled = ens.trend(groups)
+    finally:
+        ens.EXACT_LIMIT = limit
+    assert sampled["method"] == "permutations" and exact["method"] == "exact"
+    noise = np.sqrt(exact["p"] * (1 - exact["p"]) / ens.PERMUTATIONS)
+    assert abs(sampled["p"] - exact["p"]) < 4 * noise + 1e-4
+
+
+def test_trend_with_specimens_as_blocks_is_pages_test():
+    """A specimen level common to its block (here 10x the trend per variant) hides the trend
+    from the unblocked test, not from Page's test of scipy with the specimens as blocks."""
+    from scipy import stats
+    from pycrush.analysis.ensemble import trend
+    level = np.array([0.0, 25.0, -15.0, 8.0])                 # four specimens
+    groups = [list(level + k + 0.1 * np.array([1, -1, 0, 1])) for k in range(3)]
+    blocks = [[1, 2, 3, 4]] * 3
+    assert not trend(groups)["resolved"]
+    paged = trend(groups, blocks=blocks)
+    ref = stats.page_trend_test(np.array(groups).T).pvalue
+    assert paged["method"] == "Page" and paged["direction"] == 1
+    assert paged["p"] == pytest.approx(min(1.0, 2 * ref)) and paged["resolved"]
+    # two variants with blocks: no trend test (the paired test is the one)
+    assert np.isnan(trend(groups[:2], blocks=blocks[:2])["p"])
+
+
 def test_ensemble_mean_and_se_match_the_textbook_and_round_off_is_no_difference():
     from pycrush.analysis.ensemble import difference, mean_se
     m, se, n = mean_se([1.0, 2.0, 4.0, None, float("nan")])

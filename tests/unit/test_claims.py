@@ -39,6 +39,24 @@ def test_a_non_monotonic_change_is_reported():
     assert r["verdict"] == "held" and r["monotonic"] == "no"
 
 
+def test_the_trend_verdict_uses_every_run_and_decides_where_a_configuration_has_one():
+    # events fall through all four, 45 with one run: no Welch test, the trend decides
+    runs = _runs({4: [600.0, 640.0], 9: [420.0, 400.0], 21: [300.0, 330.0], 45: [200.0]}, "events")
+    r = _row(claims.evaluate(runs), "events")
+    assert r["verdict"] == "held (one seed)"
+    assert r["trend"]["method"] == "exact" and r["trend"]["p"] == pytest.approx(2 / 630)
+    assert r["trend_verdict"] == "held"
+    # B_r claimed to rise; falling in order is contradicted, shuffled is not resolved
+    runs = _runs({4: [0.14, 0.139], 9: [0.125, 0.124], 21: [0.119, 0.118], 45: [0.117]},
+                 "relative_breakage")
+    assert _row(claims.evaluate(runs), "relative_breakage")["trend_verdict"] == "contradicted"
+    runs = _runs({4: [0.14, 0.118], 9: [0.125, 0.139], 21: [0.119, 0.124], 45: [0.12]},
+                 "relative_breakage")
+    assert _row(claims.evaluate(runs), "relative_breakage")["trend_verdict"] == "not resolved"
+    table = claims.claims_table(claims.evaluate(runs), [4, 9, 21, 45])
+    assert "trend verdict (95 %)" in table and "(exact)" in table
+
+
 def test_generation_claim_is_checked_on_every_run():
     runs = {4: [dict(generation_max=2), dict(generation_max=3)], 45: [dict(generation_max=1)]}
     assert _row(claims.evaluate(runs), "generation_max")["verdict"] == "held"
