@@ -15,9 +15,9 @@ and whether the means change monotonically through the four configurations is re
 with it. Beside it, the trend through all four configurations on every run (Jonckheere-
 Terpstra, exact, two-sided, 95 %: pycrush.analysis.ensemble.trend) gives a second verdict
 that needs no standard error per configuration: it decides where one configuration has a
-single run, and uses the middle configurations' runs too. Where every seed prepared its own specimen (``[study].specimen = "per_seed"``), seed
-N of each configuration compresses the same specimen, so the change is taken seed by seed
-(a paired t-test, ``pycrush.analysis.ensemble.paired``): the specimen-to-specimen scatter,
+single run, and uses the middle configurations' runs too. Where every seed prepared its own
+specimen (``[study].specimen = "per_seed"``), seed N of each configuration compresses the
+same specimen, so the change is taken seed by seed (a paired t-test, ``pycrush.analysis.ensemble.paired``): the specimen-to-specimen scatter,
 common to both ends, cancels (docs/paper-comparison.md measures it at 1.9x the seeds' in
 events). With one seed per configuration no standard error exists: the verdict is then the
 sign alone, marked "(one seed)". The generation claim ("no particle beyond generation 3") is

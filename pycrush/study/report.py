@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..analysis.ensemble import CONFIDENCE, curve_mean_se, difference, mean_se, mean_se_text, paired
+from ..analysis.ensemble import CONFIDENCE, PERMUTATIONS, curve_mean_se, difference, mean_se, mean_se_text, paired
 from ..analysis.report import HEADLINE_NAMES, _table, headline
 from ..analysis.run import analyze_run, load_analysis
 from ..io.atomic import atomic_path
@@ -213,7 +213,7 @@ def claims_section(plan: StudyPlan, heads: dict) -> list[str]:
             + ("; every seed has its own specimen, shared by the configurations, so the change "
                "is tested seed by seed (paired t-test)." if per_seed else ".")
             + " The trend verdict tests the order through every configuration on every run "
-              "(Jonckheere-Terpstra, exact or from 20,000 permutations, two-sided"
+              f"(Jonckheere-Terpstra, exact or from {PERMUTATIONS:,} permutations, two-sided"
             + ("; Page's test with the specimens as blocks)." if per_seed else ")."),
             "", claims.claims_table(rows, order), ""]
 
