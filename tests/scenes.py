@@ -190,3 +190,22 @@ class MassTrace:
         self.compared += len(common)
         self.changed += [i for i in common if now[i] != self.last[i]]
         self.last = now
+
+
+# A bare LAMMPS setup for engine tests that place their particles themselves (no walls):
+# SI units, a 20 mm box, pycrush's per-atom values, Hertz-Mindlin with Tsuji damping.
+SETUP = """
+units si
+atom_style sphere 1
+atom_modify map array
+boundary f f f
+comm_modify vel yes
+region box block -0.01 0.01 -0.01 0.01 -0.01 0.01 units box
+create_box 1 box
+fix pc_state all property/atom i_generation i_parent d_strength i_growing ghost yes
+pair_style granular
+pair_coeff * * hertz/material 7.8e9 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji
+fix nve all nve/sphere
+timestep 1e-7
+thermo_modify lost error
+"""

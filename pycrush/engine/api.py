@@ -91,6 +91,15 @@ class Engine(Protocol):
     def halt_measure(self) -> tuple[float, float]:
         """The halt rule's values after the last run: (unbalanced ratio, largest speed of a
         particle in flight [m/s]). While a halt is set, runs end on steps the rule checks."""
+    def freeze_except(self, ids: np.ndarray) -> None:
+        """From the next run on, only particles ``ids`` move: every other one is set at rest
+        now (velocity and spin 0) and kept there, and the engine may skip the contacts
+        between two of them (they cannot change); their contact forces are still reported.
+        Called again, it replaces the moving set."""
+    def unfreeze(self) -> None:
+        """Every particle moves again (the frozen ones from rest)."""
+    def frozen_pairs_kept(self) -> float:
+        """Share of the pair computations still made while frozen (1.0 when not)."""
 
     # ---- what is there
     @property

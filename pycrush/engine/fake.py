@@ -73,6 +73,7 @@ class FakeEngine(FakeSolve, FakeContacts):
                         for k in ("ids", "r0", "r1", "t0", "t1")}
         self._profile = "linear"  # the growth ramps' profile (pycrush.mechanics.RAMP_PROFILES)
         self._halt: dict | None = None
+        self._moving: np.ndarray | None = None   # freeze_except: the only ids that move
 
     def _empty(self) -> _Atoms:
         return _Atoms(props={k: np.zeros(0, dt) for k, (_, dt) in self.properties.items()})
@@ -142,6 +143,7 @@ class FakeEngine(FakeSolve, FakeContacts):
             a.velocity[free] = 0.0
         for _ in range(int(steps)):
             self._grow()
+            self._zero_frozen()
             if len(a.id):
                 a.velocity += 0.5 * dt * a.force / a.mass[:, None]
                 a.position += dt * a.velocity
@@ -149,6 +151,7 @@ class FakeEngine(FakeSolve, FakeContacts):
             self._step += 1
             ran += 1
             a.force = self._forces()
+            self._zero_frozen()
             self._stale = False
             if len(a.id):
                 a.velocity += 0.5 * dt * a.force / a.mass[:, None]

@@ -68,6 +68,28 @@ class FakeSolve:
     def clear_halt(self) -> None:
         self._halt = None
 
+    # ---- a hold that moves only a neighbourhood (pycrush/engine/lammps_freeze.py)
+    def freeze_except(self, ids) -> None:
+        self._moving = np.unique(np.asarray(ids, np.int64))
+        frozen = ~np.isin(self.a.id, self._moving)
+        self.a.velocity[frozen] = 0.0
+        self.a.omega[frozen] = 0.0
+
+    def unfreeze(self) -> None:
+        self._moving = None
+
+    def frozen_pairs_kept(self) -> float:
+        """Share of pairs computed: all of them here (this engine computes every pair, and
+        a frozen particle's force is zeroed after it)."""
+        return 1.0
+
+    def _zero_frozen(self) -> None:
+        """Forces (and so velocities) of frozen particles held at zero, as fix freeze does."""
+        if self._moving is not None and len(self.a.id):
+            frozen = ~np.isin(self.a.id, self._moving)
+            self.a.force[frozen] = 0.0
+            self.a.velocity[frozen] = 0.0
+
     def halt_measure(self) -> tuple[float, float]:
         return self._halt_values()
 

@@ -27,6 +27,8 @@ import numpy as np
 from ..state import PARTICLE_PROPERTIES
 from .api import EngineError, LostAtomsError, NonFiniteError, one_line_error
 from .lammps_atoms import LammpsAtoms
+from .lammps_freeze import Freeze, LammpsFreeze
+from .lammps_plugins import LammpsPlugins
 from .lammps_read import LammpsReading
 from .lammps_record import InputRecord
 from .lammps_solve import GrowthRamp, Halt, LammpsSolve
@@ -91,13 +93,15 @@ def _import_lammps():
     return lammps
 
 
-class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve):
+class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsFreeze,
+                   LammpsPlugins):
     """A LAMMPS instance for one run. Use as a context manager.
 
     Split by job: this class holds the instance, its commands and errors and the clock;
     reading particles and contacts is :class:`LammpsReading`, the walls :class:`LammpsWalls`,
     creating and changing particles :class:`LammpsAtoms`, the static-solve mechanisms (growth
-    ramp, halt rule) :class:`LammpsSolve`.
+    ramp, halt rule) :class:`LammpsSolve`, a hold that moves only a neighbourhood
+    :class:`LammpsFreeze`, with the plugin it loads :class:`LammpsPlugins`.
 
     Parameters
     ----------
@@ -150,6 +154,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve):
         self.rebalances = 0           # balance commands issued (benchmarks, tests)
         self.ramp = GrowthRamp(self)   # radii grown inside LAMMPS (a held expansion)
         self.halt = Halt(self)         # runs ended inside LAMMPS when a group is static
+        self.freeze = Freeze(self)     # a hold that moves only a neighbourhood
         self._accelerate()
 
     def _accelerate(self) -> None:
@@ -372,7 +377,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve):
     def clear(self) -> None:
         """Delete all atoms and settings (LAMMPS 'clear'), e.g. before read_restart."""
         self.command("clear")
-        self.ramp, self.halt = GrowthRamp(self), Halt(self)
+        self.ramp, self.halt, self.freeze = GrowthRamp(self), Halt(self), Freeze(self)
         self._accelerate()
         self._measurements = False
         self._walls = {}

@@ -5,23 +5,7 @@ import pytest
 from pycrush.engine import EngineError, LostAtomsError
 from pycrush.engine.lammps import LammpsEngine
 from pycrush.templates import render
-from scenes import config, hex_layer, placed_driver
-
-SETUP = """
-units si
-atom_style sphere 1
-atom_modify map array
-boundary f f f
-comm_modify vel yes
-region box block -0.01 0.01 -0.01 0.01 -0.01 0.01 units box
-create_box 1 box
-fix pc_state all property/atom i_generation i_parent d_strength i_growing ghost yes
-pair_style granular
-pair_coeff * * hertz/material 7.8e9 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji
-fix nve all nve/sphere
-timestep 1e-7
-thermo_modify lost error
-"""
+from scenes import SETUP, config, hex_layer, placed_driver
 
 
 def test_engine_creates_particles_and_reads_them_back(tmp_path):

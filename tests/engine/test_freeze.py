@@ -1,0 +1,168 @@
+"""A hold that moves only a neighbourhood, on LAMMPS: ``freeze_except`` with the pycrush plugin
+that skips the pairs of two frozen particles gives, bit for bit, the trajectory of the same
+freeze with every pair computed (the reference is built here from plain LAMMPS commands),
+during the freeze and after it: a skipped pair's tangential history is exactly what the
+full computation leaves. The scene: 125 spheres on a cubic lattice, 1 % overlap with their
+neighbours and plane walls, kicked by seeded random velocities so that the frictional
+contacts carry tangential history before the freeze; two middle layers move, the rest is
+frozen."""
+import shutil
+
+import numpy as np
+import pytest
+
+from pycrush.engine.lammps import LammpsEngine
+from scenes import SETUP
+
+pytestmark = pytest.mark.skipif(shutil.which("g++") is None,
+                                reason="the plugin needs a C++ compiler (g++)")
+
+R, SPACING, N = 1e-3, 1.98e-3, 5
+
+
+# plane walls pressing the outer layers by 1 % too, so that the packing stays loaded
+HALF = (N - 1) / 2 * SPACING + R - 0.01 * R
+WALL = ("fix test_{a} all wall/gran granular hertz/material 7.8e9 0.5 0.3 tangential mindlin "
+        "NULL 1.0 0.5 damping tsuji {a}plane {lo!r} {hi!r}")
+
+
+def _lattice(engine):
+    for a in "xyz":
+        engine.command(WALL.format(a=a, lo=-HALF, hi=HALF))
+    k = (np.arange(N) - (N - 1) / 2) * SPACING
+    x, y, z = np.meshgrid(k, k, k, indexing="ij")
+    pos = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    ids = np.arange(1, len(pos) + 1)
+    mass = 2650.0 * 4 / 3 * np.pi * R ** 3
+    engine.create_particles(ids, pos, radius=np.full(len(ids), R), mass=np.full(len(ids), mass))
+    rng = np.random.default_rng(7)
+    engine.set_per_atom(ids, velocity=rng.normal(0.0, 0.02, (len(ids), 3)),
+                        omega=rng.normal(0.0, 20.0, (len(ids), 3)))
+    return ids, pos
+
+
+def _state(engine):
+    p, c = engine.particles(), engine.contacts()
+    return p.position.copy(), p.velocity.copy(), p.omega.copy(), c.normal_force.copy(), \
+        np.column_stack([c.id1, c.id2])
+
+
+def _run(freeze: str, comm=None):
+    """200 steps, then 300 with all but two middle layers frozen (``freeze``: "plugin",
+    "reference" or "none"), then 300 with everything moving again."""
+    with LammpsEngine(None, comm=comm) as e:
+        e.commands(SETUP)
+        ids, pos = _lattice(e)
+        e.run(200)
+        # two middle layers move: a pair with the layer below is listed under the frozen
+        # particle (LAMMPS lists a pair under its lower index), one with the layer above
+        # under the moving one, so both kinds of row are tested
+        moving = ids[np.isin(np.round(pos[:, 2] / SPACING), [-1.0, 0.0])]
+        before = _state(e)
+        kept = None
+        if freeze == "plugin":
+            e.freeze_except(moving)
+        elif freeze == "reference":          # the same freeze, every pair computed
+            frozen = np.setdiff1d(ids, moving)
+            e.command("group ref_frozen id " + " ".join(map(str, frozen)))
+            e.command("velocity ref_frozen set 0.0 0.0 0.0")
+            e.command("set group ref_frozen omega 0.0 0.0 0.0")
+            e.command("fix ref_freeze ref_frozen freeze")
+            e.mark_dirty()
+        e.run(300)
+        if freeze == "plugin":
+            kept = e.frozen_pairs_kept()
+        during = _state(e)
+        if freeze == "plugin":
+            e.unfreeze()
+        elif freeze == "reference":
+            e.command("unfix ref_freeze")
+            e.command("group ref_frozen delete")
+            e.mark_dirty()
+        e.run(300)
+        return dict(moving=moving, ids=ids, before=before, during=during, after=_state(e),
+                    kept=kept)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {k: _run(k) for k in ("plugin", "reference", "none")}
+
+
+def test_frozen_particles_do_not_move_and_the_moving_ones_do(runs):
+    r = runs["plugin"]
+    frozen = ~np.isin(r["ids"], r["moving"])
+    x0, x1 = r["before"][0], r["during"][0]
+    assert np.array_equal(x1[frozen], x0[frozen])
+    assert np.all(r["during"][1][frozen] == 0.0) and np.all(r["during"][2][frozen] == 0.0)
+    assert np.all(np.linalg.norm(x1[~frozen] - x0[~frozen], axis=1) > 0)
+    # the rows of the two moving layers and of the frozen one below them are computed
+    assert 0.2 < r["kept"] < 0.8
+
+
+def test_skipping_frozen_pairs_changes_nothing_bit_for_bit(runs):
+    p, ref = runs["plugin"], runs["reference"]
+    assert np.array_equal(p["before"][0], ref["before"][0])
+    for phase in ("during", "after"):        # after: the skipped pairs' history was intact
+        for a, b in zip(p[phase], ref[phase]):
+            assert np.array_equal(a, b), phase
+    # and the scene is a test of it: the freeze changes the trajectory, the contacts are
+    # frictional and loaded
+    assert not np.array_equal(p["after"][0], runs["none"]["after"][0])
+    assert len(p["during"][3]) > 200
+
+
+def test_a_second_freeze_replaces_the_first_and_unfreeze_ends_it(tmp_path):
+    with LammpsEngine(tmp_path) as e:
+        e.commands(SETUP)
+        ids, pos = _lattice(e)
+        e.run(10)
+        e.freeze_except(ids[:10])
+        e.run(10)
+        small = e.frozen_pairs_kept()
+        e.freeze_except(ids[:60])
+        e.run(10)
+        assert e.frozen_pairs_kept() > small
+        e.unfreeze()
+        assert e.frozen_pairs_kept() == 1.0
+        e.run(10)
+    record = (tmp_path / "lammps_input.lmp").read_text()
+    assert "plugin load" in record and "skip/frozen/pairs" in record
+
+
+TWO_RANKS = """
+import sys
+sys.path.insert(0, {tests!r})
+sys.path.insert(0, {here!r})
+import numpy as np
+from pycrush.engine.lammps import mpi_world
+from test_freeze import _run
+comm = mpi_world()
+runs = {{k: _run(k, comm) for k in ("plugin", "reference")}}
+same = all(np.array_equal(a, b) for phase in ("during", "after")
+           for a, b in zip(runs["plugin"][phase], runs["reference"][phase]))
+if comm.Get_rank() == 0:
+    print("RESULT", int(same), runs["plugin"]["kept"], len(runs["plugin"]["during"][3]))
+"""
+
+
+def test_on_two_ranks_the_plugin_gives_the_same_run_bit_for_bit(tmp_path):
+    """Under MPI a row's neighbours may be ghost atoms, whose group the plugin reads from
+    their communicated mask: 2 ranks, plugin against the reference freeze."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    here = Path(__file__).resolve().parent
+    script = tmp_path / "two_ranks.py"
+    script.write_text(TWO_RANKS.format(tests=str(here.parent), here=str(here)))
+    bin_ = Path(sys.executable).parent
+    res = subprocess.run([str(bin_ / "mpiexec"), "-n", "2", sys.executable, str(script)],
+                         capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert res.returncode == 0, res.stderr[-2000:]
+    line = [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")][0]
+    same, kept, contacts = line.split()[1:]
+    assert same == "1"
+    assert 0.0 < float(kept) < 1.0 and int(contacts) > 200
+
