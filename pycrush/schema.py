@@ -282,6 +282,15 @@ class BreakageSection:
                                            "neighbours could close by more than half the skin). A "
                                            "breakage check follows every run, so it also sets how "
                                            "often particles are checked while fragments grow")
+    # 0 by default: whether moving only a neighbourhood gives the same ensembles is not
+    # measured yet (docs/breakage.md, "Holds that move only a neighbourhood")
+    hold_region_radii: float = _spec(0.0, lo=0.0, hi=100.0,
+                                     doc="static_solve: 0, the whole specimen moves during a hold; "
+                                         "> 0, only particles within this many parent radii of a "
+                                         "breaking parent's surface move, every other one is frozen "
+                                         "at rest and its contacts with frozen ones are not computed "
+                                         "(a LAMMPS plugin pycrush compiles at first use, needs g++); "
+                                         "the frozen ones get their velocities back after the hold")
     hold_max_steps: int = _spec(50_000, lo=1, doc="static_solve: most relaxation steps after the "
                                                  "ramp (the cap; its share is in /checks hold_end)")
     hold_mass_scaling: bool = _spec(True, doc="static_solve: during a hold, particles lighter than "

@@ -30,6 +30,14 @@ inertia. So, as PFC's "local time steps" do (density scaling for static solution
    fragments join the hold (their ramp starts then; the halt waits for them).
 5. The true masses come back exactly, the walls go on, the fragments may break from now on.
 
+With ``hold_region_radii`` k > 0 only a region moves in the hold: every particle within k
+parent radii of a breaking parent's surface (and the fragments, and whatever the halt rule
+looks at); the rest is frozen at rest and its contacts among themselves are not computed
+(``Engine.freeze_except``), so a hold costs the region's contacts instead of the specimen's.
+A batch that breaks off during the hold adds its own region. The frozen particles' contact
+forces are still checked. After the hold the particles that stayed frozen get back the
+velocities and spins they had before it: outside the region the hold took no time.
+
 Every fragment of a hold counts as growing until the hold ends: the paper exempts fragments
 from breakage while the internal cycle removes their internal stress.
 """
@@ -149,6 +157,8 @@ class StaticHold:
         # the most loaded original grains reach about 0.7 at the hold's step. Fragments held
         # in a limit cycle had 1.6.
         self.omega_dt = self.b.hold_stable_omega_dt
+        self.moving = np.zeros(0, np.int64)     # hold_region_radii > 0: who moves in this hold
+        self._paused = None                     # (ids, velocity, omega) frozen at its start
 
     # ------------------------------------------------------------------ masses
     def _scale(self, ctx: StageContext, ids: np.ndarray | None = None) -> None:
@@ -243,6 +253,7 @@ class StaticHold:
         for batch in in_hold:
             self._start(ctx, batch, ramp)
         growing_ids = np.concatenate([bt["ids"] for bt in in_hold])
+        self._move(ctx, in_hold)
         halting = False
         while True:
             want = self._chunk(ctx, dt, check_steps, in_hold)
@@ -267,6 +278,7 @@ class StaticHold:
                     self._start(ctx, batch, ramp)
                 in_hold += new
                 growing_ids = np.concatenate([growing_ids] + [bt["ids"] for bt in new])
+                self._move(ctx, new)
                 if halting:
                     engine.clear_halt()
                     halting = False
@@ -275,6 +287,7 @@ class StaticHold:
             if not halting and grown:
                 self._finish_growth(ctx, in_hold)
                 members = self._neighbourhood(ctx, growing_ids)
+                self._move(ctx, [], members)
                 engine.set_halt(members, b.hold_tolerance, b.hold_speed_m_s, HALT_EVERY)
                 halting, relax_steps = True, 0
                 continue
@@ -291,11 +304,13 @@ class StaticHold:
                     # particle that was not in the neighbourhood when it was taken (a
                     # fragment that flew off and landed). Take the neighbourhood again;
                     # left alone such holds ran to the cap (2 of 173 at paper scale)
-                    engine.set_halt(self._neighbourhood(ctx, growing_ids), b.hold_tolerance,
-                                    b.hold_speed_m_s, HALT_EVERY)
+                    members = self._neighbourhood(ctx, growing_ids)
+                    self._move(ctx, [], members)
+                    engine.set_halt(members, b.hold_tolerance, b.hold_speed_m_s, HALT_EVERY)
         engine.clear_halt()
         hook.book_growth_now(ctx)
         self._restore(ctx)
+        moved = self._thaw(ctx)
         engine.set_per_atom(growing_ids, growing=np.zeros(len(growing_ids), np.int64))
         for w, v in held.items():
             engine.set_wall_velocity(w, v)
@@ -304,8 +319,51 @@ class StaticHold:
         batches[0]["check"].update(hold_time=ctx.time - t0, relax_time=relax_steps * dt,
                                    unbalanced_ratio=ratio, hold_steps=steps,
                                    relax_steps=relax_steps, hold_end=ended,
-                                   stiffened=len(self.stiffened))
+                                   stiffened=len(self.stiffened), hold_moving=moved)
         return in_hold
+
+    # ------------------------------------------------------------------ the region that moves
+    def _move(self, ctx: StageContext, batches: list[dict], also=None) -> None:
+        """With hold_region_radii k > 0: add to the particles that move in this hold those
+        within k parent radii of the surface of each parent of ``batches`` (their fragments
+        too) and ``also``; the first call keeps every other particle's velocity and spin."""
+        k = self.b.hold_region_radii
+        if k <= 0.0:
+            return
+        engine = ctx.engine
+        p = engine.particles()
+        add = [self.moving]
+        for bt in batches:
+            add.append(bt["ids"])
+            for c, r in zip(bt["centres"], bt["radii"]):
+                gap = np.linalg.norm(p.position - c, axis=1) - p.radius    # to each surface
+                add.append(p.id[gap < (1.0 + k) * r])
+        if also is not None:
+            add.append(np.asarray(also, np.int64))
+        moving = np.unique(np.concatenate(add).astype(np.int64))
+        if len(moving) == len(self.moving):
+            return                      # (unique and a superset: nothing added)
+        if self._paused is None:
+            frozen = ~np.isin(p.id, moving)
+            self._paused = (p.id[frozen], p.velocity[frozen].copy(), p.omega[frozen].copy())
+        self.moving = moving
+        engine.freeze_except(moving)
+
+    def _thaw(self, ctx: StageContext) -> int:
+        """After the hold (masses restored): everything moves again, and the particles that
+        stayed frozen throughout get back their velocities and spins of before the hold.
+        Returns how many particles moved in it (0: the whole specimen)."""
+        if self._paused is None:
+            return 0
+        ids, velocity, omega = self._paused
+        ctx.engine.unfreeze()
+        now = ctx.engine.particles().id
+        keep = ~np.isin(ids, self.moving) & np.isin(ids, now)     # broken ones are gone
+        if keep.any():
+            ctx.engine.set_per_atom(ids[keep], velocity=velocity[keep], omega=omega[keep])
+        moved = len(self.moving)
+        self.moving, self._paused = np.zeros(0, np.int64), None
+        return moved
 
     def _start(self, ctx: StageContext, batch: dict, ramp: float) -> None:
         batch["hold_t0"], batch["hold_t1"] = ctx.time, ctx.time + ramp

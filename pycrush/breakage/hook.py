@@ -51,6 +51,8 @@ CHECK_UNITS = {"check_step": "", "check_time": "s", "broken": "", "ratio_max": "
                "hold_end": "static_solve: 1 static (halt rule met), 2 step cap reached",
                "stiffened": "static_solve: particles of that hold whose mass was raised to keep "
                             "them stable with their contacts' stiffness",
+               "hold_moving": "static_solve with hold_region_radii > 0: particles that moved in "
+                              "that hold (every other one frozen); 0: the whole specimen moved",
                "loading_stiffened": "with loading mass scaling: particles whose inertial mass is "
                                     "above their size rule after this check, to keep them "
                                     "stable with their contacts' stiffness at the loading step"}
@@ -211,7 +213,7 @@ class BreakageHook(Hook):
                     ke_before=np.nan, ke_after_ramp=np.nan, ke_bound=np.nan, hold_time=0.0,
                     relax_time=0.0, unbalanced_ratio=np.nan, fragments_moved_inside=0, screened=0,
                     in_hold=0, hold_steps=0, relax_steps=0, hold_end=0, stiffened=0,
-                    loading_stiffened=0, contraction_min=1.0)
+                    loading_stiffened=0, contraction_min=1.0, hold_moving=0)
 
     def _assess(self, ctx: StageContext):
         """One check: its row in the checks table and, if particles break, their
@@ -311,7 +313,9 @@ class BreakageHook(Hook):
         self.mass_min = min(self.mass_min, float(plan.mass.min()))
         self._floor = None
         batch = dict(ids=plan.ids, r0=plan.radius_start, r1=plan.radius_final,
-                     start=ctx.time, check=row, work=0.0, growth_before=ctx.energy.growth_work)
+                     start=ctx.time, check=row, work=0.0, growth_before=ctx.energy.growth_work,
+                     centres=np.asarray(centre, float).reshape(-1, 3),   # (where a hold that
+                     radii=np.asarray(parents.radius, float))            # moves a region looks)
         self.batches.add(batch, ctx.time)
         m = self.fragments.count
         for k, pid in enumerate(parents.id):
@@ -341,7 +345,7 @@ class BreakageHook(Hook):
         for row in self.checks:
             # counters a checkpoint of an older pycrush has not got: nothing of the kind
             # happened in that run, so 0 is their value
-            for key in ("stiffened", "loading_stiffened"):
+            for key in ("stiffened", "loading_stiffened", "hold_moving"):
                 row.setdefault(key, 0)
             row.setdefault("contraction_min", np.nan)   # not recorded then
         self.batches.set_state(st, self.checks)
