@@ -14,7 +14,7 @@ pair computed) and the plugin (pairs of two frozen particles skipped). The traje
 reference and plugin agree bit for bit (tests/engine/test_freeze.py); this measures only
 what the plugin saves per step, not a hold: a hold also sets up each run, reads contacts
 and runs Python, which the plugin does not change. ``--doc NAME`` writes
-docs/frozen-pairs-NAME.md with the date and the machine. Not a test: timings depend on the
+the table into docs/ as frozen-pairs-NAME.md, with the date and the machine. Not a test: timings depend on the
 machine.
 """
 from __future__ import annotations
