@@ -13,9 +13,9 @@ nothing frozen (every particle moves), the reference freeze (velocity 0, fix fre
 pair computed) and the plugin (pairs of two frozen particles skipped). The trajectories of
 reference and plugin agree bit for bit (tests/engine/test_freeze.py); this measures only
 what the plugin saves per step, not a hold: a hold also sets up each run, reads contacts
-and runs Python, which the plugin does not change. ``--doc NAME`` writes
-the table into docs/ as frozen-pairs-NAME.md, with the date and the machine. Not a test: timings depend on the
-machine.
+and runs Python, which the plugin does not change. ``--doc NAME`` writes the table into
+docs/ as frozen-pairs-NAME.md, with the date and the machine. Not a test: timings depend
+on the machine.
 """
 from __future__ import annotations
 
