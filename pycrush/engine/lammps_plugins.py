@@ -4,8 +4,9 @@ The lammps wheel has the PLUGIN package and ships the headers of the LAMMPS it w
 from (``lammps/include/lammps``), so a small style can be compiled against exactly that
 LAMMPS and loaded with ``plugin load`` (docs/lammps-pitfalls.md). A plugin is built once per
 source and LAMMPS version into a cache folder (``$PYCRUSH_PLUGIN_DIR``, else
-``$XDG_CACHE_HOME/pycrush/plugins``, else ``~/.cache/pycrush/plugins``), compiled to a
-temporary name and renamed, so concurrent runs never load a half-written file. It needs a
+``$XDG_CACHE_HOME/pycrush/plugins``, else ``~/.cache/pycrush/plugins``; where that cannot
+be written, the temporary folder), compiled to a temporary name and renamed, so concurrent
+runs never load a half-written file. It needs a
 C++17 compiler (``$CXX``, else ``g++``); without one the feature that needs the plugin
 fails with a one-line error saying so, and nothing else is affected.
 """
@@ -62,8 +63,15 @@ def plugin_path(style: str, version: str) -> Path:
         raise EngineError(f"the LAMMPS plugin {style} must be compiled once and no C++ compiler "
                           f"was found ({cxx!r}; set CXX): install g++, or leave the option "
                           f"that needs it at its default")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    except OSError:               # no writable cache (a read-only home): the temp folder
+        target = Path(tempfile.gettempdir()) / f"pycrush-plugins-{os.getuid()}" / target.name
+        if target.is_file():
+            return target
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
     try:
         done = subprocess.run(compile_command(source, Path(tmp), lammps_dir),

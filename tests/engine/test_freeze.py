@@ -166,3 +166,15 @@ def test_on_two_ranks_the_plugin_gives_the_same_run_bit_for_bit(tmp_path):
     assert same == "1"
     assert 0.0 < float(kept) < 1.0 and int(contacts) > 200
 
+
+def test_without_a_compiler_the_freeze_is_a_one_line_error(tmp_path, monkeypatch):
+    """A plugin not built yet and no compiler: EngineError naming the plugin and the fix."""
+    from pycrush.engine import EngineError
+    from pycrush.engine.lammps_plugins import plugin_path
+    monkeypatch.setenv("PYCRUSH_PLUGIN_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("CXX", "no-such-compiler-pycrush")
+    with pytest.raises(EngineError) as err:
+        plugin_path("skip/frozen/pairs", "0")
+    message = str(err.value)
+    assert "\n" not in message and "skip/frozen/pairs" in message and "compiler" in message
+
