@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -30,8 +31,10 @@ import numpy as np
 from pycrush.engine.lammps import LammpsEngine
 from pycrush.machine import describe
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from scenes import LATTICE_LAW as LAW, loaded_lattice  # noqa: E402 - the tests' scene
+
 R, SPACING = 1e-3, 1.98e-3
-LAW = "hertz/material 7.8e9 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji"
 
 
 def scene(engine, side: int) -> tuple[np.ndarray, np.ndarray]:
@@ -45,17 +48,7 @@ def scene(engine, side: int) -> tuple[np.ndarray, np.ndarray]:
                 "neighbor 2e-5 bin", "neigh_modify delay 0 every 1 check yes",
                 "timestep 1e-7", "thermo_modify lost error"):
         engine.command(cmd)
-    for a in "xyz":
-        engine.command(f"fix wall_{a} all wall/gran granular {LAW} {a}plane {-half!r} {half!r}")
-    k = (np.arange(side) - (side - 1) / 2) * SPACING
-    x, y, z = np.meshgrid(k, k, k, indexing="ij")
-    pos = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
-    ids = np.arange(1, len(pos) + 1)
-    mass = 2650.0 * 4 / 3 * np.pi * R ** 3
-    engine.create_particles(ids, pos, radius=np.full(len(ids), R), mass=np.full(len(ids), mass))
-    rng = np.random.default_rng(7)
-    engine.set_per_atom(ids, velocity=rng.normal(0.0, 0.02, (len(ids), 3)),
-                        omega=rng.normal(0.0, 20.0, (len(ids), 3)))
+    ids, pos = loaded_lattice(engine, side, R, SPACING)
     engine.run(200)
     return ids, pos
 

@@ -209,3 +209,29 @@ fix nve all nve/sphere
 timestep 1e-7
 thermo_modify lost error
 """
+
+
+LATTICE_LAW = "hertz/material 7.8e9 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji"
+
+
+def loaded_lattice(engine, side: int, r: float = 1e-3, spacing: float = 1.98e-3, seed: int = 7):
+    """side^3 spheres of radius r on a cubic lattice centred on the origin, overlapping their
+    neighbours by 2 r - spacing and plane walls (fixes lattice_x/y/z, SETUP's contact law) by
+    1 % of r, kicked by seeded random velocities (0.02 m/s) and spins (20 rad/s): a loaded,
+    frictional packing whose contacts carry tangential history once it has run. The box
+    (SETUP: 20 mm) must hold it. Returns (ids, positions)."""
+    half = (side - 1) / 2 * spacing + r - 0.01 * r
+    for a in "xyz":
+        engine.command(f"fix lattice_{a} all wall/gran granular {LATTICE_LAW} {a}plane "
+                       f"{-half!r} {half!r}")
+    k = (np.arange(side) - (side - 1) / 2) * spacing
+    x, y, z = np.meshgrid(k, k, k, indexing="ij")
+    pos = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    ids = np.arange(1, len(pos) + 1)
+    mass = 2650.0 * 4 / 3 * np.pi * r ** 3
+    engine.create_particles(ids, pos, radius=np.full(len(ids), r), mass=np.full(len(ids), mass))
+    rng = np.random.default_rng(seed)
+    engine.set_per_atom(ids, velocity=rng.normal(0.0, 0.02, (len(ids), 3)),
+                        omega=rng.normal(0.0, 20.0, (len(ids), 3)))
+    return ids, pos
+

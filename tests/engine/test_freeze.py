@@ -12,33 +12,12 @@ import numpy as np
 import pytest
 
 from pycrush.engine.lammps import LammpsEngine
-from scenes import SETUP
+from scenes import SETUP, loaded_lattice
 
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None,
                                 reason="the plugin needs a C++ compiler (g++)")
 
 R, SPACING, N = 1e-3, 1.98e-3, 5
-
-
-# plane walls pressing the outer layers by 1 % too, so that the packing stays loaded
-HALF = (N - 1) / 2 * SPACING + R - 0.01 * R
-WALL = ("fix test_{a} all wall/gran granular hertz/material 7.8e9 0.5 0.3 tangential mindlin "
-        "NULL 1.0 0.5 damping tsuji {a}plane {lo!r} {hi!r}")
-
-
-def _lattice(engine):
-    for a in "xyz":
-        engine.command(WALL.format(a=a, lo=-HALF, hi=HALF))
-    k = (np.arange(N) - (N - 1) / 2) * SPACING
-    x, y, z = np.meshgrid(k, k, k, indexing="ij")
-    pos = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
-    ids = np.arange(1, len(pos) + 1)
-    mass = 2650.0 * 4 / 3 * np.pi * R ** 3
-    engine.create_particles(ids, pos, radius=np.full(len(ids), R), mass=np.full(len(ids), mass))
-    rng = np.random.default_rng(7)
-    engine.set_per_atom(ids, velocity=rng.normal(0.0, 0.02, (len(ids), 3)),
-                        omega=rng.normal(0.0, 20.0, (len(ids), 3)))
-    return ids, pos
 
 
 def _state(engine):
@@ -52,7 +31,7 @@ def _run(freeze: str, comm=None):
     "reference" or "none"), then 300 with everything moving again."""
     with LammpsEngine(None, comm=comm) as e:
         e.commands(SETUP)
-        ids, pos = _lattice(e)
+        ids, pos = loaded_lattice(e, N, R, SPACING)
         e.run(200)
         # two middle layers move: a pair with the layer below is listed under the frozen
         # particle (LAMMPS lists a pair under its lower index), one with the layer above
@@ -115,7 +94,7 @@ def test_skipping_frozen_pairs_changes_nothing_bit_for_bit(runs):
 def test_a_second_freeze_replaces_the_first_and_unfreeze_ends_it(tmp_path):
     with LammpsEngine(tmp_path) as e:
         e.commands(SETUP)
-        ids, pos = _lattice(e)
+        ids, pos = loaded_lattice(e, N, R, SPACING)
         e.run(10)
         e.freeze_except(ids[:10])
         e.run(10)
