@@ -164,6 +164,13 @@ class NumericsSection:
                                     "largest particle) or multi (bins per size collection: three "
                                     "diameter classes up to 1.1 x the largest grain; fewer "
                                     "candidate pairs once small fragments are many)")
+    contact_reads: str = _spec("pair_list", choices=("pair_list", "builtin"),
+                               doc="how the contacts are read inside LAMMPS: pair_list (pycrush's "
+                                   "plugin computes, from a copy of the pair style's neighbour "
+                                   "list; built once with g++, LAMMPS' own computes where that "
+                                   "fails) or builtin (LAMMPS' pair/local and contact/atom, which "
+                                   "build a list of their own after every re-neighbouring); the "
+                                   "same contacts to the bit")
     thermo_every: int = _spec(1000, lo=1)
     contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
                              doc="hertz/material: pair granular, Tsuji damping (faithful); "

@@ -118,7 +118,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
 
     def __init__(self, run_dir: str | Path | None = None, comm=None, append_log: bool = False,
                  properties: Mapping[str, tuple[str, type]] = PARTICLE_PROPERTIES, threads: int = 1,
-                 balance: float = 0.0):
+                 balance: float = 0.0, contact_reads: str = "pair_list"):
         lm = _import_lammps()
         self._lm = lm
         self.comm = comm
@@ -150,6 +150,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
         self.after_run: list = []     # callables run after every run (the driver's containment)
         self.threads = threads
         self.balance = balance
+        self.contact_reads = contact_reads   # "pair_list" (plugin) or "builtin" computes
         self._rebalance_due = False   # particles created or deleted since the last balance check
         self.rebalances = 0           # balance commands issued (benchmarks, tests)
         self.ramp = GrowthRamp(self)   # radii grown inside LAMMPS (a held expansion)

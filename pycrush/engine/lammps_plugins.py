@@ -22,7 +22,10 @@ from pathlib import Path
 from .api import EngineError
 
 SOURCES = Path(__file__).with_name("plugins")
-PLUGINS = {"skip/frozen/pairs": "skip_frozen_pairs.cpp"}   # fix style -> source
+# style -> (its category, the source that defines it; one source may define several styles)
+PLUGINS = {"skip/frozen/pairs": ("fix", "skip_frozen_pairs.cpp"),
+           "contacts/local/pairlist": ("compute", "pair_list_contacts.cpp"),
+           "contact/atom/pairlist": ("compute", "pair_list_contacts.cpp")}
 
 
 def cache_dir() -> Path:
@@ -52,7 +55,7 @@ def plugin_path(style: str, version: str) -> Path:
     """The built plugin of ``style`` for LAMMPS ``version``, compiled now if it is not there."""
     if style not in PLUGINS:
         raise EngineError(f"no pycrush plugin for the style {style!r} (known: {sorted(PLUGINS)})")
-    source = SOURCES / PLUGINS[style]
+    source = SOURCES / PLUGINS[style][1]
     tag = hashlib.sha256(source.read_bytes() + version.encode()).hexdigest()[:12]
     target = cache_dir() / f"{source.stem}-{tag}.so"
     if target.is_file():
@@ -86,7 +89,8 @@ def plugin_path(style: str, version: str) -> Path:
     return target
 
 
-_LOADED: dict[str, Path] = {}   # plugins are global to the process: later instances have them
+_LOADED: dict[str, Path] = {}   # source -> .so; plugins are global to the process: later
+                                # instances have their styles
 
 
 class LammpsPlugins:
@@ -95,13 +99,17 @@ class LammpsPlugins:
     ``plugin load`` in its input record, so the record replays in a fresh LAMMPS."""
 
     def load_plugin(self, style: str) -> None:
+        """Make ``style`` available in this instance (with every other style of its source)."""
         if getattr(self, "_plugins", None) is None:
             self._plugins = set()
-        if style in self._plugins:
+        if style not in PLUGINS:
+            raise EngineError(f"no pycrush plugin for the style {style!r} (known: {sorted(PLUGINS)})")
+        category, source = PLUGINS[style]
+        if source in self._plugins:
             return
-        if style in _LOADED and self.lmp.has_style("fix", style):
-            self._input.write(f"plugin load {_LOADED[style]}")
-            self._plugins.add(style)
+        if source in _LOADED and self.lmp.has_style(category, style):
+            self._input.write(f"plugin load {_LOADED[source]}")
+            self._plugins.add(source)
             return
         path, error = None, None
         if self.rank == 0:
@@ -114,5 +122,5 @@ class LammpsPlugins:
         if error:
             raise EngineError(error)
         self.command(f"plugin load {path}")
-        _LOADED[style] = Path(path)
-        self._plugins.add(style)
+        _LOADED[source] = Path(path)
+        self._plugins.add(source)

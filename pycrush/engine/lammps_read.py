@@ -8,12 +8,26 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..state import ContactTable, ParticleState
 from .api import EngineError, one_line_error
+
+
+# compute styles: (touching pairs, contact count per atom)
+PAIRLIST_CONTACTS = ("contacts/local/pairlist", "contact/atom/pairlist")
+BUILTIN_CONTACTS = ("pair/local", "contact/atom")
+_WARNED: set[str] = set()
+
+
+def _warn_once(message: str, rank: int) -> None:
+    """One line on stderr (rank 0), once per process."""
+    if message not in _WARNED and rank == 0:
+        print(message, file=sys.stderr)
+    _WARNED.add(message)
 
 
 def _read_only(obj):
@@ -44,13 +58,42 @@ class LammpsReading:
         self._read_cache[key] = (self._version, value)
         return value
 
+    def contact_styles(self) -> tuple[str, str]:
+        """The compute styles of the touching pairs and of the per-atom contact count:
+        pycrush's plugin ones, which read a copy of the pair style's neighbour list, or
+        (``contact_reads = "builtin"``, or where the plugin cannot be built) LAMMPS' own
+        pair/local + property/local and contact/atom, which build a list of their own after
+        every re-neighbouring. Both give the same pairs, in the same order, to the bit
+        (tests/engine/test_contact_reads.py); the plugin saves the builds
+        (pycrush/engine/plugins/pair_list_contacts.cpp). Decided once per engine."""
+        if getattr(self, "_contact_styles", None) is None:
+            self._contact_styles = BUILTIN_CONTACTS
+            if getattr(self, "contact_reads", "builtin") == "pair_list":
+                try:
+                    self.load_plugin(PAIRLIST_CONTACTS[0])
+                    self._contact_styles = PAIRLIST_CONTACTS
+                except EngineError as exc:
+                    _warn_once(f"pycrush: warning: contacts are read with LAMMPS' own computes "
+                               f"(slower at paper scale, same results): {exc}", self.rank)
+        return self._contact_styles
+
+    def pair_compute_commands(self, cid: str, group: str, columns: str) -> list[str]:
+        """Commands defining compute ``cid`` over the touching pairs of ``group``, with the
+        normal force in column 1 and, for ``columns="all"``, dx dy dz in 2-4 and the two ids
+        in 5-6 (the plugin's one compute; LAMMPS' pair/local + property/local ``cid``id)."""
+        if self.contact_styles() is PAIRLIST_CONTACTS:
+            return [f"compute {cid} {group} {PAIRLIST_CONTACTS[0]}"]
+        if columns == "force":
+            return [f"compute {cid} {group} pair/local force cutoff radius"]
+        return [f"compute {cid} {group} pair/local force dx dy dz cutoff radius",
+                f"compute {cid}id {group} property/local patom1 patom2 cutoff radius"]
+
     def _define_measurements(self) -> None:
         """Computes pycrush reads (ids prefixed pc_); their cost is paid only when read."""
         cmds = []
         if not self._measurements:
-            cmds += ["compute pc_pair all pair/local force dx dy dz cutoff radius",
-                     "compute pc_pairid all property/local patom1 patom2 cutoff radius",
-                     "compute pc_ke all ke", "compute pc_erot all erotate/sphere",
+            cmds += self.pair_compute_commands("pc_pair", "all", "all")
+            cmds += ["compute pc_ke all ke", "compute pc_erot all erotate/sphere",
                      # the largest contact force, reduced inside LAMMPS (breakage pre-screen)
                      "compute pc_fmax_pair all reduce max c_pc_pair[1] inputs local"]
         for w in self._walls:
@@ -147,14 +190,19 @@ class LammpsReading:
     def _pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """This rank's touching pairs: (force, dx, dy, dz) and (id1, id2), compressive only."""
         lm = self._lm
+        one = self.contact_styles() is PAIRLIST_CONTACTS
         try:
             data = self.lmp.numpy.extract_compute("pc_pair", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
-            ids = self.lmp.numpy.extract_compute("pc_pairid", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
+            ids = data if one else \
+                self.lmp.numpy.extract_compute("pc_pairid", lm.LMP_STYLE_LOCAL, lm.LMP_TYPE_ARRAY)
         except Exception as exc:  # noqa: BLE001 - LAMMPS' bare Exception
             raise EngineError(f"LAMMPS: {one_line_error(exc)} (reading contacts)") from None
         if data is None or ids is None or len(data) == 0:
             return np.zeros((0, 4)), np.zeros((0, 2), np.int64)
-        data, ids = np.array(data, copy=True), np.array(ids, dtype=np.int64, copy=True)
+        if one:    # ids are exact in doubles up to 2^53
+            data, ids = np.array(data[:, :4], copy=True), np.array(data[:, 4:6], dtype=np.int64)
+        else:
+            data, ids = np.array(data, copy=True), np.array(ids, dtype=np.int64, copy=True)
         keep = data[:, 0] > 0.0
         return data[keep], ids[keep]
 

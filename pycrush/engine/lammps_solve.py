@@ -183,22 +183,27 @@ class Halt:
                       "contact are brought to rest before every run (velocity pc_free set 0 0 0)")
         for cmd in id_group_commands("pc_hold", ids):
             self.e.command(cmd)
+        # the plugin's computes read a copy of the pair style's list (LAMMPS' own built
+        # theirs after every re-neighbouring: most of a held step at paper scale)
+        pair_style, contact_atom = self.e.contact_styles()
+        pairs, = self.e.pair_compute_commands("pc_hold_pl", "pc_hold", "force")
+        force = "c_pc_hold_pl" if pair_style == "pair/local" else "c_pc_hold_pl[1]"
         for cmd in (
                 "variable pc_fnet atom sqrt(fx^2+fy^2+fz^2)",
                 # speed of particles without any pair contact (a particle in flight)
-                "compute pc_hold_z pc_hold contact/atom",
+                f"compute pc_hold_z pc_hold {contact_atom}",
                 "variable pc_free atom c_pc_hold_z<0.5",
                 "variable pc_speed atom sqrt(vx^2+vy^2+vz^2)*v_pc_free",
                 f"group pc_free dynamic pc_hold var pc_free every {int(every)}",
                 "compute pc_hold_f pc_hold reduce ave v_pc_fnet",
                 "compute pc_hold_v pc_hold reduce max v_pc_speed",
-                "compute pc_hold_pl pc_hold pair/local force cutoff radius",
+                pairs,
                 # the force scale: the mean normal force of every contact of the group, the
                 # walls' included (a grain broken against a plate left groups whose few
                 # pair contacts made the ratio large or, with none, 1e295, and 1-2 % of
                 # the holds ran to the step cap: a third of all held steps)
-                "compute pc_hold_fs pc_hold reduce sumabs c_pc_hold_pl inputs local",
-                "compute pc_hold_fa pc_hold reduce aveabs c_pc_hold_pl inputs local",
+                f"compute pc_hold_fs pc_hold reduce sumabs {force} inputs local",
+                f"compute pc_hold_fa pc_hold reduce aveabs {force} inputs local",
                 *self._wall_force_commands(),
                 "variable pc_fc equal (c_pc_hold_fs+c_pc_hold_w[1])/"
                 "(c_pc_hold_fs/(c_pc_hold_fa+1e-300)+c_pc_hold_w[2]+1e-300)",

@@ -56,7 +56,8 @@ class Driver(LoadingStages):
         if engine_factory is None:
             from ..engine.lammps import LammpsEngine
             engine_factory = partial(LammpsEngine, threads=cfg.numerics.omp_threads,
-                                     balance=cfg.numerics.mpi_balance_threshold)
+                                     balance=cfg.numerics.mpi_balance_threshold,
+                                     contact_reads=cfg.numerics.contact_reads)
         self._factory = engine_factory
         self.engine = None
         self.container = None

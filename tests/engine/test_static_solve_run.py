@@ -222,3 +222,27 @@ def test_a_particle_above_the_multi_size_classes_is_a_one_line_error(tmp_path):
         placed_driver(cfg, tmp_path, centres, radii, engine="lammps").run()
     msg = str(err.value)
     assert "exceeds interval cutoffs" in msg and "particle_diameter_max_mm" in msg and "\n" not in msg
+
+
+def test_lammps_own_contact_computes_give_the_same_run_bit_for_bit(solved, tmp_path):
+    """[numerics].contact_reads = "builtin" (LAMMPS' pair/local, property/local and
+    contact/atom, each building its own neighbour list) against the default plugin computes
+    that read a copy of the pair style's list: the same pairs in the same order, so the whole
+    run, holds, halt rule and breakage included, is the same to the bit: every record point,
+    event and check (tests/engine/test_contact_reads.py compares the tables themselves)."""
+    import dataclasses
+    cfg = solved["cfg"]
+    assert cfg.numerics.contact_reads == "pair_list"
+    cfg = dataclasses.replace(cfg, numerics=dataclasses.replace(cfg.numerics,
+                                                                contact_reads="builtin"))
+    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
+    driver.run()
+    h5, ref = tmp_path / "results.h5", solved["run_dir"] / "results.h5"
+    for table in ("record", "events", "checks", "compression"):
+        got, want = read_table(h5, table), read_table(ref, table)
+        assert set(got) == set(want)
+        for key in set(want) - {"wall_time"}:        # the clock on the wall differs
+            np.testing.assert_array_equal(got[key], want[key], err_msg=f"{table}/{key}")
+    assert len(solved["events"]["step"]) > 7            # breakage went on after the first batch
+    assert "pair/local force dx dy dz" in (tmp_path / "lammps_input.lmp").read_text()
+    assert "contacts/local/pairlist" in (solved["run_dir"] / "lammps_input.lmp").read_text()
