@@ -224,6 +224,8 @@ def test_a_particle_above_the_multi_size_classes_is_a_one_line_error(tmp_path):
     assert "exceeds interval cutoffs" in msg and "particle_diameter_max_mm" in msg and "\n" not in msg
 
 
+@pytest.mark.skipif(__import__("shutil").which("g++") is None,
+                    reason="the plugin computes need a C++ compiler (g++)")
 def test_lammps_own_contact_computes_give_the_same_run_bit_for_bit(solved, tmp_path):
     """[numerics].contact_reads = "builtin" (LAMMPS' pair/local, property/local and
     contact/atom, each building its own neighbour list) against the default plugin computes
