@@ -74,7 +74,7 @@ class LammpsReading:
                     self._contact_styles = PAIRLIST_CONTACTS
                 except EngineError as exc:
                     _warn_once(f"pycrush: warning: contacts are read with LAMMPS' own computes "
-                               f"(slower at paper scale, same results): {exc}", self.rank)
+                               f"(the same results; docs/lammps-pitfalls.md 26): {exc}", self.rank)
         return self._contact_styles
 
     def pair_compute_commands(self, cid: str, group: str, columns: str) -> list[str]:
