@@ -235,3 +235,21 @@ def loaded_lattice(engine, side: int, r: float = 1e-3, spacing: float = 1.98e-3,
                         omega=rng.normal(0.0, 20.0, (len(ids), 3)))
     return ids, pos
 
+
+def run_on_two_ranks(script: str, tmp_path) -> list[str]:
+    """Run a Python ``script`` under ``mpiexec -n 2`` (the wheel's), with tests/ and
+    tests/engine/ on its path; returns the words after ``RESULT`` of the line it prints."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    here = Path(__file__).resolve().parent
+    path = tmp_path / "two_ranks.py"
+    path.write_text(f"import sys\nsys.path.insert(0, {str(here)!r})\n"
+                    f"sys.path.insert(0, {str(here / 'engine')!r})\n" + script)
+    bin_ = Path(sys.executable).parent
+    res = subprocess.run([str(bin_ / "mpiexec"), "-n", "2", sys.executable, str(path)],
+                         capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert res.returncode == 0, res.stderr[-2000:]
+    return [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")][0].split()[1:]

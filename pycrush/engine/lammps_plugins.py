@@ -47,6 +47,7 @@ def compile_command(source: Path, target: Path, lammps_dir: Path) -> list[str]:
     cxx = os.environ.get("CXX") or "g++"
     return [cxx, "-std=c++17", "-O2", "-fPIC", "-shared", "-DLAMMPS_SMALLBIG",
             f"-I{lammps_dir / 'include' / 'lammps'}", f"-I{Path(sys.prefix) / 'include'}",
+            f"-I{SOURCES}",
             str(source), "-o", str(target), f"-L{lammps_dir}", "-llammps",
             f"-Wl,-rpath,{lammps_dir}"]
 
@@ -56,7 +57,9 @@ def plugin_path(style: str, version: str) -> Path:
     if style not in PLUGINS:
         raise EngineError(f"no pycrush plugin for the style {style!r} (known: {sorted(PLUGINS)})")
     source = SOURCES / PLUGINS[style][1]
-    tag = hashlib.sha256(source.read_bytes() + version.encode()).hexdigest()[:12]
+    # the build is named by what went into it: the source, the shared headers, the LAMMPS
+    headers = b"".join(h.read_bytes() for h in sorted(SOURCES.glob("*.h")))
+    tag = hashlib.sha256(source.read_bytes() + headers + version.encode()).hexdigest()[:12]
     target = cache_dir() / f"{source.stem}-{tag}.so"
     if target.is_file():
         return target

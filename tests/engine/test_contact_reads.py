@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from pycrush.engine.lammps import LammpsEngine
-from scenes import SETUP, loaded_lattice
+from scenes import SETUP, loaded_lattice, run_on_two_ranks
 
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None,
                                 reason="the plugin needs a C++ compiler (g++)")
@@ -106,14 +106,11 @@ def test_without_a_compiler_the_builtin_computes_are_used_with_one_warning(tmp_p
 
 
 TWO_RANKS = """
-import sys
-sys.path.insert(0, {tests!r})
-sys.path.insert(0, {here!r})
 import numpy as np
 from pycrush.engine.lammps import mpi_world
 from test_contact_reads import _run
 comm = mpi_world()
-runs = {{k: _run(k, comm) for k in ("pair_list", "builtin")}}
+runs = {k: _run(k, comm) for k in ("pair_list", "builtin")}
 p, b = runs["pair_list"], runs["builtin"]
 same = all(np.array_equal(x, y) for tp, tb in zip(p["tables"] + [p["last"]], b["tables"] + [b["last"]])
            for x, y in zip(tp, tb))
@@ -127,19 +124,6 @@ if comm.Get_rank() == 0:
 def test_on_two_ranks_the_plugin_reads_the_same_contacts_and_run(tmp_path):
     """Under MPI with 'newton off' a pair with a ghost partner is listed on both ranks and
     kept on one by the tag rule of pair/local: 2 ranks, plugin against LAMMPS' computes."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-    here = Path(__file__).resolve().parent
-    script = tmp_path / "two_ranks.py"
-    script.write_text(TWO_RANKS.format(tests=str(here.parent), here=str(here)))
-    bin_ = Path(sys.executable).parent
-    res = subprocess.run([str(bin_ / "mpiexec"), "-n", "2", sys.executable, str(script)],
-                         capture_output=True, text=True, timeout=300,
-                         env=dict(os.environ, OMP_NUM_THREADS="1"))
-    assert res.returncode == 0, res.stderr[-2000:]
-    line = [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")][0]
-    same, style, held, contacts = line.split()[1:]
+    same, style, held, contacts = run_on_two_ranks(TWO_RANKS, tmp_path)
     assert same == "1" and style == "contacts/local/pairlist"
     assert 10 <= int(held) < 2000 and int(contacts) > 400

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pycrush.engine.lammps import LammpsEngine
-from scenes import SETUP, loaded_lattice
+from scenes import SETUP, loaded_lattice, run_on_two_ranks
 
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None,
                                 reason="the plugin needs a C++ compiler (g++)")
@@ -110,14 +110,11 @@ def test_a_second_freeze_replaces_the_first_and_unfreeze_ends_it(tmp_path):
 
 
 TWO_RANKS = """
-import sys
-sys.path.insert(0, {tests!r})
-sys.path.insert(0, {here!r})
 import numpy as np
 from pycrush.engine.lammps import mpi_world
 from test_freeze import _run
 comm = mpi_world()
-runs = {{k: _run(k, comm) for k in ("plugin", "reference")}}
+runs = {k: _run(k, comm) for k in ("plugin", "reference")}
 same = all(np.array_equal(a, b) for phase in ("during", "after")
            for a, b in zip(runs["plugin"][phase], runs["reference"][phase]))
 if comm.Get_rank() == 0:
@@ -128,20 +125,7 @@ if comm.Get_rank() == 0:
 def test_on_two_ranks_the_plugin_gives_the_same_run_bit_for_bit(tmp_path):
     """Under MPI a row's neighbours may be ghost atoms, whose group the plugin reads from
     their communicated mask: 2 ranks, plugin against the reference freeze."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-    here = Path(__file__).resolve().parent
-    script = tmp_path / "two_ranks.py"
-    script.write_text(TWO_RANKS.format(tests=str(here.parent), here=str(here)))
-    bin_ = Path(sys.executable).parent
-    res = subprocess.run([str(bin_ / "mpiexec"), "-n", "2", sys.executable, str(script)],
-                         capture_output=True, text=True, timeout=300,
-                         env=dict(os.environ, OMP_NUM_THREADS="1"))
-    assert res.returncode == 0, res.stderr[-2000:]
-    line = [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")][0]
-    same, kept, contacts = line.split()[1:]
+    same, kept, contacts = run_on_two_ranks(TWO_RANKS, tmp_path)
     assert same == "1"
     assert 0.0 < float(kept) < 1.0 and int(contacts) > 200
 

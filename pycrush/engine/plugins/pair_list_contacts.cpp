@@ -40,25 +40,9 @@
 #include "neigh_list.h"
 #include "neighbor.h"
 #include "pair.h"
+#include "plugin_record.h"
 #include "update.h"
 
-extern "C" {
-typedef void *(lammpsplugin_factory1)(void *);
-typedef void *(lammpsplugin_factory2)(void *, int, char **);
-typedef struct {
-  const char *version;
-  const char *style;
-  const char *name;
-  const char *info;
-  const char *author;
-  union {
-    lammpsplugin_factory1 *v1;
-    lammpsplugin_factory2 *v2;
-  } creator;
-  void *handle;
-} lammpsplugin_t;
-typedef void (*lammpsplugin_regfunc)(lammpsplugin_t *, void *);
-}
 
 using namespace LAMMPS_NS;
 
@@ -270,18 +254,10 @@ void *contact_atom(void *lmp, int narg, char **arg)
 
 extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 {
-  auto register_plugin = reinterpret_cast<lammpsplugin_regfunc>(regfunc);
-  lammpsplugin_t plugin{};
-  plugin.version = static_cast<LAMMPS *>(lmp)->version;
-  plugin.style = "compute";
-  plugin.name = "contacts/local/pairlist";
-  plugin.info = "pycrush: touching pairs (force dx dy dz id1 id2) from a copy of the pair list";
-  plugin.author = "pycrush";
-  plugin.creator.v2 = &contacts_local;
-  plugin.handle = handle;
-  register_plugin(&plugin, lmp);
-  plugin.name = "contact/atom/pairlist";
-  plugin.info = "pycrush: contact count per atom from a copy of the pair list";
-  plugin.creator.v2 = &contact_atom;
-  register_plugin(&plugin, lmp);
+  pycrush_plugin::register_style(lmp, handle, regfunc, "compute", "contacts/local/pairlist",
+                                 "pycrush: touching pairs (force dx dy dz id1 id2) from a copy "
+                                 "of the pair list", &contacts_local);
+  pycrush_plugin::register_style(lmp, handle, regfunc, "compute", "contact/atom/pairlist",
+                                 "pycrush: contact count per atom from a copy of the pair list",
+                                 &contact_atom);
 }

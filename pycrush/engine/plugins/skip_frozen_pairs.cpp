@@ -14,8 +14,7 @@
 // it whole. A skipped I atom's neighbour entries and history stay where they are.
 //
 // pycrush builds this file at first use against the headers of the installed LAMMPS
-// (pycrush/engine/lammps_plugins.py); the wheel ships those headers but not
-// lammpsplugin.h, whose small C record is declared here as LAMMPS' PLUGIN package reads it.
+// (pycrush/engine/lammps_plugins.py); plugin_record.h declares what the wheel's headers lack.
 // License: MIT, as pycrush; loaded into LAMMPS, the combined program is under LAMMPS' GPL.
 
 #include <mpi.h>
@@ -28,24 +27,8 @@
 #include "memory.h"
 #include "neigh_list.h"
 #include "pair.h"
+#include "plugin_record.h"
 
-extern "C" {
-typedef void *(lammpsplugin_factory1)(void *);
-typedef void *(lammpsplugin_factory2)(void *, int, char **);
-typedef struct {
-  const char *version;
-  const char *style;
-  const char *name;
-  const char *info;
-  const char *author;
-  union {
-    lammpsplugin_factory1 *v1;
-    lammpsplugin_factory2 *v2;
-  } creator;
-  void *handle;
-} lammpsplugin_t;
-typedef void (*lammpsplugin_regfunc)(lammpsplugin_t *, void *);
-}
 
 using namespace LAMMPS_NS;
 using namespace FixConst;
@@ -149,14 +132,7 @@ void *creator(void *lmp, int narg, char **arg)
 
 extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 {
-  lammpsplugin_t plugin{};
-  auto register_plugin = reinterpret_cast<lammpsplugin_regfunc>(regfunc);
-  plugin.version = static_cast<LAMMPS *>(lmp)->version;
-  plugin.style = "fix";
-  plugin.name = "skip/frozen/pairs";
-  plugin.info = "pycrush: skip pairs of two frozen atoms in the pair style's force loop";
-  plugin.author = "pycrush";
-  plugin.creator.v2 = &creator;
-  plugin.handle = handle;
-  register_plugin(&plugin, lmp);
+  pycrush_plugin::register_style(lmp, handle, regfunc, "fix", "skip/frozen/pairs",
+                                 "pycrush: skip pairs of two frozen atoms in the pair style's "
+                                 "force loop", &creator);
 }
