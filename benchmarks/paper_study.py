@@ -183,14 +183,18 @@ def claims_doc(rows: list[dict]) -> str:
         h["relative_breakage_per_generation"] = h.get("relative_breakage", np.nan) / h["generation_mean_final"]
         by_n.setdefault(int(r["configuration"]), []).append(h)
     order = sorted(by_n)
+    other = [r for r in rows if "packing" in str(r.get("source", ""))]
     lines = ["# The paper-scale study, run by run", "",
              f"Written by `benchmarks/paper_study.py claims` on {datetime.date.today().isoformat()} "
              f"from docs/paper-scale-study-runs.csv ({len(rows)} runs: "
              + ", ".join(f"{len(by_n[n])} with {n} fragments" for n in order) + "). "
              "Every run is `inputs/self_organization.toml` (845 grains, the paper's table), "
-             "breakage seeds on the one specimen the study prepares; the table's columns say "
-             "where and with which code each run was made. docs/paper-comparison.md discusses "
-             "them.", ""]
+             "breakage seeds on the one specimen the study prepares"
+             + (f" except {len(other)} run(s) on other packings of the same file (a specimen "
+                f"prepared on another number of ranks or another CPU: their source column), "
+                f"whose scatter includes the specimen's" if other else "")
+             + "; the table's columns say where and with which code each run was made. "
+             "docs/paper-comparison.md discusses them.", ""]
     if len(order) >= 2:
         table_rows = claims.evaluate(by_n)
         lines += ["## The paper's claims", "",
