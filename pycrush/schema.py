@@ -159,11 +159,18 @@ class NumericsSection:
     timestep_safety: float = _spec(0.2, lo=0.0, hi=1.0, lo_open=True,
                                    doc="time step = safety x Rayleigh step of the smallest particle")
     neighbor_skin_fraction: float = _spec(0.1, lo=0.01, hi=1.0, doc="neighbour skin / smallest diameter")
-    neighbor_style: str = _spec("bin", choices=("bin", "multi"),
+    neighbor_style: str = _spec("bin", choices=("bin", "multi", "auto"),
                                 doc="LAMMPS' neighbour-list binning: bin (one bin size, set by the "
                                     "largest particle) or multi (bins per size collection: three "
                                     "diameter classes up to 1.1 x the largest grain; fewer "
-                                    "candidate pairs once small fragments are many)")
+                                    "candidate pairs once small fragments are many); auto: bin, "
+                                    "and multi from the first checkpoint reload at which the "
+                                    "specimen holds more than neighbor_multi_above particles")
+    neighbor_multi_above: int = _spec(15000, lo=1,
+                                      doc="neighbor_style = auto: the particle count above which "
+                                          "a reload switches to multi (multi 0.94-1.08x below "
+                                          "about 15,000 particles, 1.33x at 49,000 at paper scale: "
+                                          "docs/paper-scale.md)")
     contact_reads: str = _spec("pair_list", choices=("pair_list", "builtin"),
                                doc="how the contacts are read inside LAMMPS: pair_list (pycrush's "
                                    "plugin computes, from a copy of the pair style's neighbour "

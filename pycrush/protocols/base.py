@@ -74,16 +74,25 @@ class Protocol:
     def neighbor_skin(self) -> float:
         return self.cfg.numerics.neighbor_skin_fraction * self.cfg.specimen.d_min
 
-    def neighbor_values(self) -> dict:
+    def neighbor_style(self, particles: int = 0) -> str:
+        """bin or multi for a specimen of ``particles`` ([numerics].neighbor_style; auto: multi
+        above neighbor_multi_above, decided where the templates are rendered, i.e. at the
+        start and at every reload; the same pairs either way, in another order)."""
+        n = self.cfg.numerics
+        if n.neighbor_style == "auto":
+            return "multi" if particles > n.neighbor_multi_above else "bin"
+        return n.neighbor_style
+
+    def neighbor_values(self, particles: int = 0) -> dict:
         """Template values of state.lmp's neighbour settings: the skin [m], the binning style
         and, for ``multi``, the size collections (``neigh_modify collection/interval``: LAMMPS
         sorts each particle by its diameter into the first class whose bound is not smaller;
         a particle above the last bound stops the run with LAMMPS' error, so the last bound is
         1.1 x the largest grain - no fragment is larger than its parent)."""
-        n = self.cfg.numerics
-        values = dict(neighbor_skin=self.neighbor_skin(), neighbor_style=n.neighbor_style,
+        style = self.neighbor_style(particles)
+        values = dict(neighbor_skin=self.neighbor_skin(), neighbor_style=style,
                       neighbor_collections="")
-        if n.neighbor_style == "multi":
+        if style == "multi":
             top = 1.1 * self.cfg.specimen.d_max
             bounds = " ".join(repr(top / 2 ** k) for k in (2, 1, 0))
             values["neighbor_collections"] = f" collection/interval 3 {bounds}"
@@ -107,10 +116,13 @@ class Protocol:
         wall re-created where it is now (a moving region starts from its creation), restore
         the clock and the walls' motion. Returns the container."""
         engine = driver.engine
+        # the particles now (0 for an engine that has none yet, a resume: bin until the next
+        # reload for neighbor_style = auto)
+        particles = engine.natoms
         engine.clear()
         now = {w: v["x0"] + v["v"] * (state["time"] - v["t0"]) for w, v in state["walls"].items()}
         self.send(driver, "reload", timestep=state["dt"], restart_file=str(restart),
-                  walls=Cylinder.template_values(now))
+                  walls=Cylinder.template_values(now), particles=particles)
         engine.restart_clock(state["step"], state["time"])
         self.container = self.make_container(engine)
         engine.define_walls(self.container.walls)

@@ -52,7 +52,7 @@ class Oedometer(Protocol):
 
     # ------------------------------------------------------------------ templates
     def inputs(self, timestep: float | None = None, walls: dict | None = None,
-               restart_file: str = "checkpoint.restart"):
+               restart_file: str = "checkpoint.restart", particles: int = 0):
         s, m, n = self.cfg.specimen, self.cfg.material, self.cfg.numerics
         dt = timestep if timestep is not None else stable_timestep(self.cfg, s.d_min / 2 * s.growth_start_fraction)
         walls = walls or Cylinder.template_values(dict(side=s.radius, bottom=0.0, top=s.height))
@@ -68,7 +68,7 @@ class Oedometer(Protocol):
             "consolidate": ([*load_t, "consolidate"], load_v),
             "compress": (["compress"], dict(thermo_every=n.thermo_every)),
             "reload": (["restart", "state", *load_t, "walls", *wall_t, "integrate", "compress"],
-                       dict(load_v, restart_file=restart_file, **self.neighbor_values(),
+                       dict(load_v, restart_file=restart_file, **self.neighbor_values(particles),
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
         }
 

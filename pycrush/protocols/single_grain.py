@@ -99,7 +99,7 @@ class SingleGrain(Protocol):
         return Cylinder.template_values(dict(side=2.0 * self.cfg.specimen.d_max, bottom=0.0, top=d))
 
     def inputs(self, timestep: float | None = None, walls: dict | None = None,
-               restart_file: str = "checkpoint.restart"):
+               restart_file: str = "checkpoint.restart", particles: int = 0):
         s, m, n = self.cfg.specimen, self.cfg.material, self.cfg.numerics
         dt = timestep if timestep is not None else stable_timestep(self.cfg, s.d_min / 2)
         walls = walls or self._walls(s.d_max)
@@ -111,7 +111,7 @@ class SingleGrain(Protocol):
                             **self.neighbor_values(), timestep=dt,
                             thermo_every=n.thermo_every, **walls, **wall_v)),
             "reload": (["restart", "state", *load_t, "walls", *wall_t, "integrate"],
-                       dict(load_v, restart_file=restart_file, **self.neighbor_values(),
+                       dict(load_v, restart_file=restart_file, **self.neighbor_values(particles),
                             timestep=dt, thermo_every=n.thermo_every, **walls, **wall_v)),
         }
 

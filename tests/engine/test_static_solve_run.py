@@ -248,3 +248,30 @@ def test_lammps_own_contact_computes_give_the_same_run_bit_for_bit(solved, tmp_p
     assert len(solved["events"]["step"]) > 7            # breakage went on after the first batch
     assert "pair/local force dx dy dz" in (tmp_path / "lammps_input.lmp").read_text()
     assert "contacts/local/pairlist" in (solved["run_dir"] / "lammps_input.lmp").read_text()
+
+
+def test_auto_neighbour_style_switches_to_multi_at_the_first_reload_above_its_count(solved, tmp_path):
+    """[numerics].neighbor_style = "auto": bin while the specimen holds at most
+    neighbor_multi_above particles, multi from the first reload (a snapshot's checkpoint)
+    after it holds more. Here the threshold is 10: the seven grains start on bin, break into
+    28 fragments, and the next reload renders multi; the first breakage, before any reload,
+    is bin's own, and the run ends with every particle accounted for."""
+    import dataclasses
+    import re
+    cfg = solved["cfg"]
+    cfg = dataclasses.replace(
+        cfg, numerics=dataclasses.replace(cfg.numerics, neighbor_style="auto",
+                                          neighbor_multi_above=10),
+        specimen=dataclasses.replace(cfg.specimen, particle_diameter_max_mm=3.0))
+    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
+    driver.run()
+    record = (tmp_path / "lammps_input.lmp").read_text()
+    styles = re.findall(r"^neighbor\s+\S+\s+(bin|multi)\s*$", record, flags=re.M)
+    assert styles[0] == "bin" and "multi" in styles
+    first_multi = styles.index("multi")
+    assert all(s == "bin" for s in styles[:first_multi])
+    ev, ref = read_table(tmp_path / "results.h5", "events"), solved["events"]
+    np.testing.assert_array_equal(ev["step"][:7], ref["step"][:7])
+    comp = read_table(tmp_path / "results.h5", "compression")
+    assert comp["particles"][-1] > 10
+    np.testing.assert_allclose(comp["mass_total"], comp["mass_total"][0], rtol=1e-12)
