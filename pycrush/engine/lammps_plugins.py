@@ -57,7 +57,7 @@ def plugin_path(style: str, version: str) -> Path:
     if style not in PLUGINS:
         raise EngineError(f"no pycrush plugin for the style {style!r} (known: {sorted(PLUGINS)})")
     source = SOURCES / PLUGINS[style][1]
-    # the build is named by what went into it: the source, the shared headers, the LAMMPS
+    # the build is named by what went into it: the source, the shared headers, the LAMMPS version
     headers = b"".join(h.read_bytes() for h in sorted(SOURCES.glob("*.h")))
     tag = hashlib.sha256(source.read_bytes() + headers + version.encode()).hexdigest()[:12]
     target = cache_dir() / f"{source.stem}-{tag}.so"
