@@ -7,7 +7,7 @@ duration (concurrent expansion), or the growth increments, relaxation tolerance 
 limit (quasi_static), or the hold's ramp steps, halt tolerance, speed guard, step cap and
 growth per run (static_solve, the default); then the breakage check interval and the
 time-step safety factor, each x 0.5 and x 2; the static solve's ramp x 0.25; holds that move
-only the breaking grains' region (``hold_region_radii`` 1, 2, 4); loading mass scaling
+only the breaking grains' region (``hold_region_radii`` 1, 2, 4, 8); loading mass scaling
 (``[numerics].mass_scaling_fraction`` 1: up to the smallest grain's diameter; with the loading
 masses following the contacts' stiffness, the default, and of size alone), alone and with the
 quarter ramp (``--only`` runs some of them). Every variant is an
@@ -96,7 +96,7 @@ def variants_for(base: dict) -> dict:
         # holds that move only the breaking grains' region, k parent radii beyond each
         # parent's surface (off, 0, by default: docs/breakage.md, expansion stage 5); the
         # smaller k, the cheaper the hold and the more of the far field left unrelaxed
-        for k in (1, 2, 4):
+        for k in (1, 2, 4, 8):
             v[f"region_{k}"] = {"breakage": {"hold_region_radii": float(k)}}
     # loading mass scaling at its largest allowed diameter (the smallest original grain: no
     # fragment then sets a smaller step than the specimen before breakage), alone and with
