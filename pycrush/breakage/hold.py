@@ -328,9 +328,9 @@ class StaticHold:
         within k parent radii of the surface of each parent of ``batches`` (their fragments
         too) and ``also``; the first call keeps every other particle's velocity and spin."""
         k = self.b.hold_region_radii
-        if k <= 0.0:
-            return
         engine = ctx.engine
+        if k <= 0.0 or not engine.can_freeze():      # (without its plugin: a warning, once)
+            return
         p = engine.particles()
         add = [self.moving]
         for bt in batches:

@@ -91,6 +91,9 @@ class Engine(Protocol):
     def halt_measure(self) -> tuple[float, float]:
         """The halt rule's values after the last run: (unbalanced ratio, largest speed of a
         particle in flight [m/s]). While a halt is set, runs end on steps the rule checks."""
+    def can_freeze(self) -> bool:
+        """Whether :meth:`freeze_except` is available here (LAMMPS: its plugin builds; where
+        it does not, a warning says so once and the caller moves everything)."""
     def freeze_except(self, ids: np.ndarray) -> None:
         """From the next run on, only particles ``ids`` move: every other one is set at rest
         now (velocity and spin 0) and kept there, and the engine may skip the contacts

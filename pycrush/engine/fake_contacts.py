@@ -69,6 +69,9 @@ class FakeSolve:
         self._halt = None
 
     # ---- a hold that moves only a neighbourhood (pycrush/engine/lammps_freeze.py)
+    def can_freeze(self) -> bool:
+        return True
+
     def freeze_except(self, ids) -> None:
         self._moving = np.unique(np.asarray(ids, np.int64))
         frozen = ~np.isin(self.a.id, self._moving)

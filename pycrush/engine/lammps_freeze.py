@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .api import EngineError
+from .lammps_read import _warn_once
 from .lammps_solve import id_group_commands
 
 SKIP_STYLE = "skip/frozen/pairs"
@@ -77,6 +79,20 @@ class Freeze:
 class LammpsFreeze:
     """The engine's methods (a mixin of LammpsEngine; ``self.freeze`` is made in its
     __init__ and again by clear())."""
+
+    def can_freeze(self) -> bool:
+        """Whether :meth:`freeze_except` is available: its plugin is loaded, or can be built
+        and loaded now. Where it cannot (no C++ compiler), one warning per process says so
+        and holds move the whole specimen. Decided once per engine."""
+        if getattr(self, "_can_freeze", None) is None:
+            try:
+                self.load_plugin(SKIP_STYLE)
+                self._can_freeze = True
+            except EngineError as exc:
+                _warn_once(f"pycrush: warning: holds move the whole specimen "
+                           f"([breakage].hold_region_radii is not applied): {exc}", self.rank)
+                self._can_freeze = False
+        return self._can_freeze
 
     def freeze_except(self, ids) -> None:
         """From the next run on, only particles ``ids`` move; every other one is at rest

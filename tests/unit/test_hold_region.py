@@ -67,7 +67,14 @@ def _cfg(**breakage):
                             "hold_max_steps": 1000, **breakage})
 
 
-def _run(tmp_path, **breakage):
+class NoFreezeEngine(SpyEngine):
+    """An engine without the freeze (LAMMPS where its plugin cannot be built)."""
+
+    def can_freeze(self):
+        return False
+
+
+def _run(tmp_path, engine=SpyEngine, **breakage):
     cfg = _cfg(**breakage)
     # the breaking grain on the axis (id 1); the far one (id 2, radius R/2, resting on the
     # bottom plate without overlap) 6 R off it, beyond the region of hold_region_radii = 1
@@ -77,7 +84,7 @@ def _run(tmp_path, **breakage):
     engines = []
 
     def make(run_dir, comm=None, append_log=False):
-        e = SpyEngine(walls=dict(bottom=Plane(+1.0, 0.0), top=Plane(-1.0, protocol.top),
+        e = engine(walls=dict(bottom=Plane(+1.0, 0.0), top=Plane(-1.0, protocol.top),
                                  side=CylinderWall(cfg.specimen.radius)),
                       stiffness=K, damping=2.0, box=0.1)
         engines.append(e)
@@ -121,10 +128,12 @@ def test_the_far_grain_is_frozen_in_the_hold_and_gets_its_velocity_back(tmp_path
     assert not d.hook("breakage").growing
 
 
-def test_without_a_region_the_far_grain_drifts_on_through_the_hold(tmp_path):
-    """The default (0): the whole specimen moves in a hold; nothing is frozen."""
-    cfg, d, e, _ = _run(tmp_path)
-    assert cfg.breakage.hold_region_radii == 0.0
+@pytest.mark.parametrize("engine,region", [(SpyEngine, 0.0), (NoFreezeEngine, 1.0)])
+def test_without_a_region_the_far_grain_drifts_on_through_the_hold(tmp_path, engine, region):
+    """hold_region_radii = 0, or an engine that cannot freeze: the whole specimen moves in
+    a hold; nothing is frozen."""
+    cfg, d, e, _ = _run(tmp_path, engine=engine, hold_region_radii=region)
+    assert cfg.breakage.hold_region_radii == region
     assert not any(row[0] == "freeze" for row in e.log)
     ch = read_table(tmp_path / "results.h5", "checks")
     holds = ch["hold_steps"] > 0
