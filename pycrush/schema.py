@@ -296,14 +296,17 @@ class BreakageSection:
                                            "neighbours could close by more than half the skin). A "
                                            "breakage check follows every run, so it also sets how "
                                            "often particles are checked while fragments grow")
-    # 0 by default: whether moving only a neighbourhood gives the same ensembles is not
-    # measured yet (docs/breakage.md, "Holds that move only a neighbourhood")
+    # 0 by default: converged at 8 on the small study specimen (2 and 4 break more), whose
+    # regions at 8 are most of it; at paper scale 8 moves a tenth and is 1.27x faster over
+    # a whole 4-fragment run, its events within the seed scatter of one run a side so far
+    # (docs/convergence-static_solve.md, docs/paper-scale.md)
     hold_region_radii: float = _spec(0.0, lo=0.0, hi=100.0,
                                      doc="static_solve: 0, the whole specimen moves during a hold; "
                                          "> 0, only particles within this many parent radii of a "
                                          "breaking parent's surface move, every other one is frozen "
                                          "at rest and its contacts with frozen ones are not computed "
-                                         "(a LAMMPS plugin pycrush compiles at first use, needs g++); "
+                                         "(a LAMMPS plugin pycrush compiles at first use with g++; without "
+                                         "a compiler, a warning and the whole specimen moves); "
                                          "the frozen ones get their velocities back after the hold")
     hold_max_steps: int = _spec(50_000, lo=1, doc="static_solve: most relaxation steps after the "
                                                  "ramp (the cap; its share is in /checks hold_end)")

@@ -93,6 +93,7 @@ class GrowingBatches:
             return
         ke = ctx.engine.kinetic_energy()
         wall_work = ctx.loading_power() * self.b.ramp_duration_s
+        over = []
         for batch in self.ended:
             # the specimen's kinetic energy is global: compare it with everything fed in during
             # this ramp, by the walls and by every batch growing meanwhile
@@ -101,10 +102,18 @@ class GrowingBatches:
             batch["check"]["ke_after_ramp"] = ke
             batch["check"]["ke_bound"] = bound
             if ke > bound:
-                ctx.warn(f"step {ctx.step}: kinetic energy after a fragment ramp-up is {ke:.3g} J, "
-                         f"above {self.b.ramp_energy_factor:g} x the energy fed in during the ramp "
-                         f"(wall work {wall_work:.3g} J + growth work {growth:.3g} J): the ramp "
-                         f"may be too short ([breakage].ramp_duration_s = {self.b.ramp_duration_s:g})")
+                over.append((bound, growth))
+        if over:
+            # one line per check, however many ramps ended at it (the energy is the specimen's),
+            # against the largest of their bounds, naming the ramp key of this expansion
+            bound, growth = max(over)
+            key = ("hold_ramp_steps", self.b.hold_ramp_steps) if self.b.expansion == "static_solve" \
+                else ("ramp_duration_s", self.b.ramp_duration_s)
+            ctx.warn(f"step {ctx.step}: kinetic energy after {len(over)} fragment ramp-up(s) is "
+                     f"{ke:.3g} J, above {self.b.ramp_energy_factor:g} x the energy fed in during "
+                     f"the ramp (wall work {wall_work:.3g} J + growth work {growth:.3g} J, the "
+                     f"largest of them): the ramp may be too short, or the hold unstable "
+                     f"([breakage].{key[0]} = {key[1]:g})")
         self.ended = []
 
     # ------------------------------------------------------------- checkpoints

@@ -207,7 +207,7 @@ def test_guards_stop_a_kinetic_energy_above_the_energy_fed_in(tmp_path):
 
 def test_warnings_are_kept_once_and_reach_the_summary(tmp_path, capsys):
     """A ramp of 1.3 us (a few steps) for a grain crushed between the plates: the fragments'
-    kinetic energy after each ramp is far above the energy fed in - warned once per ramp, on
+    kinetic energy after each ramp is far above the energy fed in - warned once per check, on
     stderr and in summary.json, which keeps it whether the run then finishes or the fragments fly out of
     the box and stop it."""
     from pycrush.engine import LostAtomsError
@@ -222,6 +222,9 @@ def test_warnings_are_kept_once_and_reach_the_summary(tmp_path, capsys):
     # the fragments that fly out are put back inside, each with a warning of its own
     ramp = [w for w in summary["warnings"] if "the ramp may be too short" in w]
     assert ramp and all(w in ramp or "put back touching it" in w for w in summary["warnings"])
+    steps = [w.split(":")[0] for w in ramp]
+    assert len(steps) == len(set(steps))           # one line per check, not one per ramp
+    assert all("ramp_duration_s" in w for w in ramp)   # the key of this (concurrent) expansion
     assert capsys.readouterr().err.count("pycrush: warning:") == len(d.warnings)
 
 
