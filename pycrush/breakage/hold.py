@@ -114,12 +114,25 @@ def stable_masses(mass: np.ndarray, stiffness: np.ndarray, dt: float, rot_factor
     return np.maximum(np.asarray(mass, float), need)
 
 
+def motion_after_mass_change(velocity: np.ndarray, omega: np.ndarray, mass_before: np.ndarray,
+                             mass_after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities and spins of particles whose inertial mass changes, chosen so that the change
+    adds no kinetic energy. A mass that rises keeps its momentum and, as LAMMPS' rotational
+    inertia 0.4 m r^2 follows the mass, its angular momentum: velocity and spin fall by
+    m_before / m_after, and so does the kinetic energy. A mass that falls keeps its velocity
+    and spin (its momentum kept would raise the energy by m_before / m_after). Before
+    2026-12-24 the spin was never rescaled, so every mass raised by stiffen() raised its
+    rotational energy in proportion, and the hold's size rule raised both energies."""
+    shrink = np.minimum(1.0, np.asarray(mass_before, float) / np.asarray(mass_after, float))
+    return np.asarray(velocity) * shrink[:, None], np.asarray(omega) * shrink[:, None]
+
+
 def stiffen(engine, youngs_star: float, rot_factor: float, dt: float,
             omega_dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Raise, inside LAMMPS, the inertial mass of every particle whose contacts as they are now
-    make it unstable at step ``dt`` (:func:`stable_masses`); momentum is kept (the velocity
-    falls in proportion), so no energy is added, and the physical mass goes to true_mass.
-    Returns the ids raised and their masses before."""
+    make it unstable at step ``dt`` (:func:`stable_masses`); momentum and angular momentum are
+    kept (:func:`motion_after_mass_change`), so no energy is added, and the physical mass
+    goes to true_mass. Returns the ids raised and their masses before."""
     none = np.zeros(0, np.int64), np.zeros(0)
     c = engine.contacts()
     if not len(c):
@@ -132,9 +145,10 @@ def stiffen(engine, youngs_star: float, rot_factor: float, dt: float,
     change = m > p.mass * (1.0 + 1e-12)
     if not change.any():
         return none
-    ratio = (p.mass[change] / m[change])[:, None]
+    velocity, omega = motion_after_mass_change(p.velocity[change], p.omega[change],
+                                               p.mass[change], m[change])
     engine.set_per_atom(p.id[change], mass=m[change], true_mass=p.physical_mass[change],
-                        velocity=p.velocity[change] * ratio)
+                        velocity=velocity, omega=omega)
     return p.id[change], p.mass[change]
 
 
@@ -165,7 +179,8 @@ class StaticHold:
         """Hold masses for ``ids`` (None: every particle), from their physical masses; the
         inertial masses they had are kept to come back, and the physical mass is written to
         each scaled particle's true_mass (so a parent breaking during the hold hands on its
-        physical mass, not its hold mass)."""
+        physical mass, not its hold mass). Momentum and angular momentum are kept, so the
+        scaling adds no kinetic energy (it raised it by the mass ratio before 2026-12-24)."""
         if not self.b.hold_mass_scaling:
             return
         engine = ctx.engine
@@ -177,7 +192,10 @@ class StaticHold:
             return
         for i, m in zip(p.id[change], p.mass[change]):
             self.saved.setdefault(int(i), float(m))
-        engine.set_per_atom(p.id[change], mass=scaled[change], true_mass=physical[change])
+        velocity, omega = motion_after_mass_change(p.velocity[change], p.omega[change],
+                                                   p.mass[change], scaled[change])
+        engine.set_per_atom(p.id[change], mass=scaled[change], true_mass=physical[change],
+                            velocity=velocity, omega=omega)
         self.scaled_total += int(change.sum())
 
     @property
@@ -186,8 +204,9 @@ class StaticHold:
 
     def _stabilize(self, ctx: StageContext, dt: float) -> None:
         """Raise the mass of every particle whose contacts, as they are now, make it unstable
-        at the hold's step (:func:`stable_masses`); momentum is kept (the velocity falls in
-        proportion), so no energy is added. Masses only rise within a hold."""
+        at the hold's step (:func:`stable_masses`); momentum and angular momentum are kept
+        (velocity and spin fall in proportion), so no energy is added. Masses only rise
+        within a hold."""
         if not self._stabilizing:
             return
         ids, before = stiffen(ctx.engine, self.youngs_star, self.rot_factor, dt, self.omega_dt)
@@ -196,7 +215,8 @@ class StaticHold:
         self.stiffened.update(int(i) for i in ids)
 
     def _restore(self, ctx: StageContext) -> None:
-        """The inertial masses of before the hold, bit for bit."""
+        """The inertial masses of before the hold, bit for bit (they only fall here, so the
+        velocities and spins stay: no kinetic energy added)."""
         if not self.saved:
             return
         ids = np.fromiter(self.saved, np.int64)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..run.hooks import StageContext
-from .hold import contact_stiffness, hold_masses, stable_masses
+from .hold import contact_stiffness, hold_masses, motion_after_mass_change, stable_masses
 
 
 class LoadingMasses:
@@ -33,7 +33,10 @@ class LoadingMasses:
         """Every particle's inertial mass set to the larger of its size rule and the mass
         that keeps its stiffest mode, with its contacts as they are now, at omega dt <=
         [numerics].loading_stable_omega_dt at the loading step (:func:`stable_masses`);
-        momentum kept. The masses follow the contacts both ways: a bound that only raised
+        no kinetic energy added (:func:`motion_after_mass_change`: a mass that rises keeps
+        its momentum and angular momentum, one that falls its velocity and spin; before
+        2026-12-24 a falling mass kept its momentum, which raised its energy, and the spin
+        was never rescaled). The masses follow the contacts both ways: a bound that only raised
         them ratcheted them up to 14x the physical mass (median) by the end of a small-study
         run and moved its breakage (2026-12-17). Returns how many particles are above their
         size rule now."""
@@ -41,12 +44,14 @@ class LoadingMasses:
         p = engine.particles()
         order = np.argsort(p.id)
         ids, radius, mass = p.id[order], p.radius[order], p.mass[order]
-        physical, velocity = p.physical_mass[order], p.velocity[order]
+        physical, velocity, omega = p.physical_mass[order], p.velocity[order], p.omega[order]
         size = self.of_size(physical)
         k = contact_stiffness(ids, radius, engine.contacts(), self.hold.youngs_star)
         target = stable_masses(size, k, ctx.dt, self.hold.rot_factor, self.omega_dt)
         change = np.abs(target - mass) > 1e-12 * mass
         if change.any():
+            v, w = motion_after_mass_change(velocity[change], omega[change], mass[change],
+                                            target[change])
             engine.set_per_atom(ids[change], mass=target[change], true_mass=physical[change],
-                                velocity=velocity[change] * (mass[change] / target[change])[:, None])
+                                velocity=v, omega=w)
         return int(np.count_nonzero(target > size * (1.0 + 1e-12)))

@@ -195,3 +195,82 @@ def test_unsafe_numerics_are_refused_before_anything_runs(tmp_path, capsys, chan
     assert err.count("\n") == 0 and re.search(message, err), err
     assert not out.exists()
     config_from_dict(tomllib.loads((DATA / "tiny.toml").read_text()))   # the base is valid
+
+
+def _lattice_engine():
+    """27 loaded, frictional spheres (tests/scenes.loaded_lattice) after 100 steps: moving,
+    spinning (20 rad/s kicks) and in contact, in LAMMPS."""
+    from pycrush.engine.lammps import LammpsEngine
+    from scenes import SETUP, loaded_lattice
+    e = LammpsEngine(None)
+    e.commands(SETUP)
+    e.command("fix pc_true_mass all property/atom d_true_mass ghost yes")   # (SETUP lacks it)
+    loaded_lattice(e, 3)
+    e.run(100)
+    return e
+
+
+def _kinetic_energy(engine):
+    """Translational + rotational kinetic energy from LAMMPS' own masses, radii, velocities
+    and spins (its computes keep their value until the step changes, so they cannot see a
+    change made between runs)."""
+    p = engine.particles()
+    return float(0.5 * (p.mass * (p.velocity ** 2).sum(1)).sum()
+                 + 0.5 * (0.4 * p.mass * p.radius ** 2 * (p.omega ** 2).sum(1)).sum())
+
+
+def _momenta(engine, ids):
+    p = engine.particles(ids)
+    inertia = 0.4 * p.mass * p.radius ** 2
+    return p.mass[:, None] * p.velocity, inertia[:, None] * p.omega
+
+
+def test_raising_masses_for_a_stable_step_adds_no_kinetic_energy():
+    """stiffen() (the static-solve hold's stability bound after every run) raises the masses
+    of spinning, moving spheres by up to two orders of magnitude (a bound of omega dt 0.02):
+    each one keeps its momentum and angular momentum, and the kinetic energy (from LAMMPS'
+    own masses, radii, velocities and spins; the same as its computes before the change)
+    falls.
+    With the spin left as it was (before 2026-12-24), the rotational energy rose by the mass
+    ratio: here the total rose 28x; now it falls to 3.5 %."""
+    from pycrush.breakage.hold import rotation_factor, stiffen
+    from pycrush.mechanics import effective_modulus
+    with _lattice_engine() as e:
+        ids = e.particles().id
+        assert _kinetic_energy(e) == pytest.approx(e.kinetic_energy(), rel=1e-9)
+        # spins of 2,000 rad/s (a surface speed of 2 m/s): the energy is mostly rotational
+        e.set_per_atom(ids, omega=np.random.default_rng(1).normal(0.0, 2000.0, (len(ids), 3)))
+        ke0 = _kinetic_energy(e)
+        mass0 = e.particles().mass.copy()
+        p0, l0 = _momenta(e, ids)
+        raised, before = stiffen(e, effective_modulus(7.8e9, 0.3), rotation_factor(0.3), 1e-7, 0.02)
+        assert len(raised) == len(ids) and np.array_equal(before, mass0)
+        ratio = e.particles().mass / mass0
+        assert ratio.min() > 5.0
+        p1, l1 = _momenta(e, ids)
+        assert np.allclose(p1, p0, rtol=1e-12, atol=0) and np.allclose(l1, l0, rtol=1e-12, atol=0)
+        assert _kinetic_energy(e) < ke0 / 5.0
+
+
+def test_loading_masses_that_fall_keep_velocity_and_spin(tmp_path):
+    """LoadingMasses.stabilize sets every mass to its rule (size and contacts), both ways:
+    where it lowers a mass (here every one, from 10x its physical mass) the velocity and spin
+    stay, so the kinetic energy falls with the mass; a falling mass that kept its momentum
+    raised the energy by the mass ratio (before 2026-12-24: 10x here)."""
+    from types import SimpleNamespace
+    from pycrush.breakage.hold import rotation_factor
+    from pycrush.breakage.loading_masses import LoadingMasses
+    from pycrush.mechanics import effective_modulus
+    cfg = config(numerics={"mass_scaling_fraction": 0.5, "loading_stable_omega_dt": 0.5})
+    hold = SimpleNamespace(youngs_star=effective_modulus(7.8e9, 0.3), rot_factor=rotation_factor(0.3))
+    masses = LoadingMasses(cfg, hold)
+    with _lattice_engine() as e:
+        p = e.particles()
+        e.set_per_atom(p.id, mass=10.0 * p.mass, true_mass=p.mass)
+        ke_heavy = _kinetic_energy(e)
+        v0, w0 = p.velocity.copy(), p.omega.copy()
+        masses.stabilize(SimpleNamespace(engine=e, dt=1e-7))
+        after = e.particles()
+        assert np.all(after.mass < 10.0 * p.mass)                  # every mass fell
+        assert np.array_equal(after.velocity, v0) and np.array_equal(after.omega, w0)
+        assert _kinetic_energy(e) < ke_heavy * (1 - 1e-9)

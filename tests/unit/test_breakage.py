@@ -244,6 +244,32 @@ def test_stable_masses_bound_the_stiffest_mode():
     assert omega[0] * 1e-6 == pytest.approx(0.8) and omega[1] * 1e-6 < 0.8
 
 
+def test_a_mass_change_adds_no_kinetic_energy():
+    """motion_after_mass_change: a mass that rises keeps each particle's momentum and angular
+    momentum (LAMMPS' inertia 0.4 m r^2 follows the mass), one that falls keeps velocity and
+    spin; the kinetic energy, translational + rotational, never rises, and falls by exactly
+    the mass ratio where the mass rises."""
+    from pycrush.breakage.hold import motion_after_mass_change
+    rng = np.random.default_rng(3)
+    n, r = 6, np.full(6, 1e-4)
+    v, w = rng.normal(0, 1.0, (n, 3)), rng.normal(0, 1e4, (n, 3))
+    m0 = np.full(n, 1e-8)
+    m1 = m0 * np.array([30.0, 2.0, 1.0, 0.5, 0.1, 1e3])
+
+    def energy(m, v, w):
+        return 0.5 * m * (v ** 2).sum(1) + 0.5 * 0.4 * m * r ** 2 * (w ** 2).sum(1)
+
+    v1, w1 = motion_after_mass_change(v, w, m0, m1)
+    rise, fall = m1 > m0, m1 < m0
+    assert np.allclose((m1 * v1.T).T[rise], (m0 * v.T).T[rise], rtol=1e-13)          # momentum
+    assert np.allclose((m1 * w1.T).T[rise], (m0 * w.T).T[rise], rtol=1e-13)          # spin
+    assert np.array_equal(v1[fall], v[fall]) and np.array_equal(w1[fall], w[fall])
+    e0, e1 = energy(m0, v, w), energy(m1, v1, w1)
+    assert np.all(e1 <= e0 * (1 + 1e-13))
+    assert e1[rise] == pytest.approx((e0 * m0 / m1)[rise], rel=1e-12)
+    assert e1[fall] == pytest.approx((e0 * m1 / m0)[fall], rel=1e-12)
+
+
 def test_fragments_of_a_parent_pressed_into_neighbours_start_clear_of_them():
     """Two loaded parents (R 1 mm) 1.6 mm apart (overlap 0.4 mm, as the softened contact
     gives at the criterion's forces) and a third grain pressing the first by 0.25 mm: the
