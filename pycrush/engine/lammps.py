@@ -290,13 +290,16 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
             line = f"run {int(steps)} pre {'yes' if self._dirty else 'no'} post no"
             self._input.run(line)
             self.command(line, record=False)
+            self._dirty = self._topology_changed = self._needs_setup = False
         finally:
+            # (after the reset: the ramp's unfix needs the next run to set up, which its
+            # mark_dirty asks for; reset after it, a run 'pre no' followed a ramp that had
+            # ended at a run's end and crashed LAMMPS)
             self.ramp.after_run()
         self.run_seconds += time.perf_counter() - t0
         self.run_calls += 1
         ran = int(round(self.lmp.get_thermo("step") - first))
         self.atom_steps += self.natoms * ran
-        self._dirty = self._topology_changed = self._needs_setup = False
         for callback in self.after_run:
             callback()
         return ran

@@ -157,6 +157,11 @@ class GrowthRamp:
         for g in range(self._groups):
             self.e.command(f"unfix pc_ramp{g}", record=False)
             self.e.command(f"group pc_ramp{g} delete", record=False)
+        if self._groups:
+            # LAMMPS keeps pointers to a fix in its per-stage lists until the next setup: a
+            # 'run pre no' after an unfix segfaulted (a ramp that ended at a run's end, with
+            # no other change before the next run)
+            self.e.mark_dirty()
         self._groups = 0
         if not self.active:
             return

@@ -81,6 +81,22 @@ def test_a_growth_ramp_follows_its_profile_across_runs_and_ends_on_its_radius(pr
         assert not s.ramp.active
 
 
+def test_a_run_after_a_ramp_that_ended_at_a_runs_end_sets_up_again():
+    """A ramp that ends exactly at the end of a run has its fix adapt removed after that run;
+    the next run must set up ('pre yes'): with 'pre no' LAMMPS still held the removed fix in
+    its per-stage lists and segfaulted (before 2026-12-24, when nothing else changed between
+    the two runs; the hold always set the final radii in between, which hid it)."""
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.create_particles([1], [[0, 0, 0]], radius=[0.001], mass=[1e-5])
+        s.start_growth([1], [0.0011], 100 * s.timestep)
+        s.run(50)
+        s.run(50)                                   # the ramp ends with this run
+        assert not s.ramp.active and s._dirty
+        assert s.run(10) == 10
+        assert s.particles().radius[0] == 0.0011
+
+
 def test_lost_atom_and_bad_command_raise_one_line_naming_the_template(tmp_path):
     (tmp_path / "bad.lmp").write_text("# a template with a typo on line 2\nfix_typo 1 2\n")
     with LammpsEngine(None) as s:
