@@ -113,7 +113,7 @@ class GrowingBatches:
                      f"{ke:.3g} J, above {self.b.ramp_energy_factor:g} x the energy fed in during "
                      f"the ramp (wall work {wall_work:.3g} J + growth work {growth:.3g} J, the "
                      f"largest of them): the ramp may be too short, or the hold unstable "
-                     f"([breakage].{key[0]} = {key[1]:g})")
+                     f"([breakage].{key[0]} = {key[1]:g}); {where_the_energy_is(ctx.engine)}")
         self.ended = []
 
     # ------------------------------------------------------------- checkpoints
@@ -140,3 +140,25 @@ def _batch_from_state(b: dict, checks: list[dict]) -> dict:
     return dict(ids=np.array(b["ids"], np.int64), r0=np.array(b["r0"]), r1=np.array(b["r1"]),
                 r_set=np.array(b["r_set"]), r_done=np.array(b["r_done"]), work=b["work"],
                 growth_before=b["growth_before"], start=b["start"], check=checks[b["check"]])
+
+
+def where_the_energy_is(engine) -> str:
+    """Where the kinetic energy is, for a warning: its rotational share, how many particles
+    hold 90 % of it, and the particle that holds most (what found the 2026-12-24 paper-scale
+    instability: four fragments of one parent spinning at 5e7 rad/s held all 224 J)."""
+    p = engine.particles()
+    if not len(p):
+        return "no particle"
+    trans = 0.5 * p.mass * (p.velocity ** 2).sum(1)
+    rot = 0.5 * 0.4 * p.mass * p.radius ** 2 * (p.omega ** 2).sum(1)
+    k = trans + rot
+    total = float(k.sum())
+    if total <= 0.0:
+        return "every particle at rest"
+    order = np.argsort(-k)
+    held = int(np.searchsorted(np.cumsum(k[order]), 0.9 * total) + 1)
+    i = order[0]
+    return (f"{100 * rot.sum() / total:.0f} % of it rotational, 90 % in {held} particle(s); "
+            f"the most in particle {p.id[i]} (radius {1e6 * p.radius[i]:.0f} um, "
+            f"{np.linalg.norm(p.velocity[i]):.3g} m/s, {np.linalg.norm(p.omega[i]):.3g} rad/s, "
+            f"{k[i]:.3g} J)")

@@ -127,6 +127,33 @@ def motion_after_mass_change(velocity: np.ndarray, omega: np.ndarray, mass_befor
     return np.asarray(velocity) * shrink[:, None], np.asarray(omega) * shrink[:, None]
 
 
+def keep_angular_momentum(engine, batches: list[dict], now: float) -> None:
+    """Growth keeps each growing fragment's angular momentum. LAMMPS grows a radius (fix adapt
+    diameter, mass no) with the spin as it was, so the rotational inertia 0.4 m r^2, the
+    angular momentum and the rotational energy rose with r^2: x16 for a fragment grown from
+    its inscribed radius to 4x that (2026-12-24, paper scale: four sibling fragments spinning
+    at 5e7 rad/s went from 6 to 60 J each while they grew, 224 J with the specimen's). So
+    after every run each growing fragment's spin becomes omega (r_before / r_now)^2, r_before
+    its radius at the last correction (``batch["r_spin"]``, set at the start of its ramp;
+    None once the ramp has ended and the last correction is made). One read of the growing
+    fragments per run."""
+    live = [bt for bt in batches if bt.get("r_spin") is not None]
+    if not live:
+        return
+    ids = np.concatenate([bt["ids"] for bt in live])
+    before = np.concatenate([bt["r_spin"] for bt in live])
+    p = engine.particles(ids)
+    k = p.rows(ids)
+    radius, omega = p.radius[k], p.omega[k]
+    factor = (before / radius) ** 2
+    change = factor < 1.0
+    if change.any():
+        engine.set_per_atom(ids[change], omega=omega[change] * factor[change, None])
+    for bt, r in zip(live, np.split(radius, np.cumsum([len(bt["ids"]) for bt in live])[:-1])):
+        bt["r_spin"] = None if bt.get("ramp_done") else r
+        bt["ramp_done"] = bt["hold_t1"] <= now
+
+
 def stiffen(engine, youngs_star: float, rot_factor: float, dt: float,
             omega_dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Raise, inside LAMMPS, the inertial mass of every particle whose contacts as they are now
@@ -292,6 +319,7 @@ class StaticHold:
             found = hook.assess_in_hold(ctx)
             self._stabilize(ctx, dt)
             new = hook.replace_in_hold(ctx, found)
+            keep_angular_momentum(engine, in_hold, ctx.time)
             if new:
                 for batch in new:
                     self._scale(ctx, batch["ids"])
@@ -391,6 +419,7 @@ class StaticHold:
         # the largest radius change and rate (linear) of the batch bound the runs: _chunk
         batch["dr"] = float(np.max(batch["r1"] - batch["r0"]))
         batch["rate"] = batch["dr"] / ramp * RAMP_PROFILES[profile][1]
+        batch["r_spin"], batch["ramp_done"] = np.array(batch["r0"], float), False
         ctx.engine.start_growth(batch["ids"], batch["r1"], ramp, profile=profile)
 
     @staticmethod

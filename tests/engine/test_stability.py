@@ -147,6 +147,9 @@ def test_a_too_short_ramp_is_warned_about(tmp_path, capfd, jitter_seed):
     except (RunFailed, EngineError):
         pass            # the blown-apart fragments may then leave the box: warned first
     assert d.warnings and all("the ramp may be too short" in w for w in d.warnings)
+    # where the energy is: its rotational share, how many particles hold 90 %, the largest
+    assert all(re.search(r"\d+ % of it rotational, 90 % in \d+ particle\(s\); the most in "
+                         r"particle \d+ \(radius \d+ um", w) for w in d.warnings)
     assert np.max(_ke_ratios(tmp_path)) > 2          # well above the bound (1)
     assert "pycrush: warning: " in capfd.readouterr().err
     assert "pycrush warning: " in (tmp_path / "log.lammps").read_text()
@@ -274,3 +277,20 @@ def test_loading_masses_that_fall_keep_velocity_and_spin(tmp_path):
         assert np.all(after.mass < 10.0 * p.mass)                  # every mass fell
         assert np.array_equal(after.velocity, v0) and np.array_equal(after.omega, w0)
         assert _kinetic_energy(e) < ke_heavy * (1 - 1e-9)
+
+
+def test_lammps_growth_keeps_the_spin_and_the_hold_keeps_the_angular_momentum():
+    """In LAMMPS (Engine.start_growth: fix adapt diameter, mass no) three free spheres
+    spinning at 1,000 rad/s and grown 4x in radius keep their spin, so their angular
+    momentum rises 16x; with keep_angular_momentum after every run (as the static-solve hold
+    does) it stays, to round-off. The same helper as on the fake engine
+    (tests/unit/test_breakage.py), here against LAMMPS' own integration and inertia."""
+    from pycrush.engine.lammps import LammpsEngine
+    from scenes import SETUP
+    from unit.test_breakage import _spinning_growth
+    for keep, gain in ((False, 16.0), (True, 1.0)):
+        with LammpsEngine(None) as e:
+            e.commands(SETUP)
+            e.command("fix pc_true_mass all property/atom d_true_mass ghost yes")
+            (l0, _), (l1, _) = _spinning_growth(keep, engine=e)
+            assert l1 == pytest.approx(gain * l0, rel=1e-9, abs=1e-30)

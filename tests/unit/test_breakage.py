@@ -270,6 +270,47 @@ def test_a_mass_change_adds_no_kinetic_energy():
     assert e1[fall] == pytest.approx((e0 * m1 / m0)[fall], rel=1e-12)
 
 
+def _spinning_growth(keep: bool, engine=None):
+    """Three free spheres spinning at 1,000 rad/s grown 4x in radius over 100 steps (runs of
+    10), with keep_angular_momentum after every run or without; returns (angular momentum,
+    rotational energy) before and after, per sphere."""
+    from pycrush.breakage.hold import keep_angular_momentum
+    from pycrush.engine.fake import FakeEngine
+    e = engine or FakeEngine(box=1.0)
+    ids, r0, dt = np.array([1, 2, 3]), np.array([1e-4, 2e-4, 3e-4]), 1e-7
+    e.create_particles(ids, np.array([[0, 0, 0], [5e-3, 0, 0], [0, 5e-3, 0]]), radius=r0,
+                       mass=2650 * 4 / 3 * np.pi * (4 * r0) ** 3)
+    e.set_per_atom(ids, omega=np.array([[1e3, 0, 0], [0, -1e3, 0], [3e2, 4e2, 0]]))
+    e.set_timestep(dt)
+
+    def state():
+        p = e.particles()
+        inertia = 0.4 * p.mass * p.radius ** 2
+        return inertia[:, None] * p.omega, 0.5 * inertia * (p.omega ** 2).sum(1)
+    before = state()
+    batch = dict(ids=ids, hold_t1=e.time + 100 * dt, r_spin=r0.copy(), ramp_done=False)
+    e.start_growth(ids, 4 * r0, 100 * dt)
+    for _ in range(12):
+        e.run(10)
+        if keep:
+            keep_angular_momentum(e, [batch], e.time)
+    assert e.particles().radius == pytest.approx(4 * r0, rel=1e-9)
+    return before, state()
+
+
+def test_growth_keeps_the_angular_momentum_of_spinning_fragments():
+    """A radius ramp keeps the spin, so a sphere grown 4x had 16x its angular momentum and
+    rotational energy (the fake engine, like LAMMPS' fix adapt, leaves omega alone); with
+    keep_angular_momentum after every run the angular momentum stays, to round-off, and the
+    rotational energy falls 16x (as a sphere's that conserves it while its inertia rises)."""
+    (l0, e0), (l1, e1) = _spinning_growth(keep=False)
+    assert l1 == pytest.approx(16 * l0, rel=1e-9) and e1 == pytest.approx(16 * e0, rel=1e-9)
+    (l0, e0), (l1, e1) = _spinning_growth(keep=True)
+    assert l1 == pytest.approx(l0, rel=1e-12, abs=0)
+    assert e1 == pytest.approx(e0 / 16, rel=1e-9)
+    assert _spinning_growth(keep=True)[1][1] == pytest.approx(e1, rel=1e-12)   # (a repeat: the same)
+
+
 def test_fragments_of_a_parent_pressed_into_neighbours_start_clear_of_them():
     """Two loaded parents (R 1 mm) 1.6 mm apart (overlap 0.4 mm, as the softened contact
     gives at the criterion's forces) and a third grain pressing the first by 0.25 mm: the
