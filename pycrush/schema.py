@@ -298,8 +298,9 @@ class BreakageSection:
                                            "often particles are checked while fragments grow")
     # 0 by default: converged at 8 on the small study specimen (2 and 4 break more), whose
     # regions at 8 are most of it; at paper scale 8 moves a tenth and is 1.27x faster over
-    # whole 4-fragment runs, but one of its two runs there went unstable at 24 % strain, not
-    # yet explained (docs/convergence-static_solve.md, docs/paper-scale.md)
+    # whole 4-fragment runs, but one of its two runs there went unstable at 24 % strain (the
+    # spin of four growing fragments, amplified by growth at constant spin, since fixed; no
+    # whole region run since: docs/convergence-static_solve.md, docs/paper-scale.md)
     hold_region_radii: float = _spec(0.0, lo=0.0, hi=100.0,
                                      doc="static_solve: 0, the whole specimen moves during a hold; "
                                          "> 0, only particles within this many parent radii of a "
