@@ -27,7 +27,8 @@ from .criterion import CRITERIA, worst_per_particle
 from .batches import GrowingBatches
 from .hold import IncrementalHold, StaticHold
 from .loading_masses import LoadingMasses
-from .replacement import clear_of_neighbours, contract_fragments, plan_replacement
+from .replacement import (clear_of_neighbours, contract_fragments, largest_clear_sphere,
+                          plan_replacement)
 from .strength import particle_strengths
 
 EVENT_UNITS = {"step": "", "time": "s", "displacement": "m", "stress_vertical": "Pa",
@@ -298,6 +299,9 @@ class BreakageHook(Hook):
         everyone = engine.particles()
         k = np.minimum(k, clear_of_neighbours(centre, parents.id, parents.radius, everyone.id,
                                               everyone.position, everyone.radius))
+        centre, k = largest_clear_sphere(parents.position, parents.id, parents.radius, centre, k,
+                                         everyone.id, everyone.position, everyone.radius,
+                                         ctx.container.clearance())
         moved = contract_fragments(plan, parents.position, centre, k)
         row["fragments_moved_inside"] = int(moved.sum())
         row["contraction_min"] = float(k.min())

@@ -14,6 +14,7 @@ fragments' moment of inertia differs from the parent's.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +92,72 @@ def clear_of_neighbours(centre, parent_id, radius, ids, positions, radii) -> np.
         if len(gap):
             k[n] = np.clip(gap.min() / r, CLEAR_FLOOR, 1.0)
     return k
+
+
+def _room(c, centre, radius, near_x, near_r, clearance) -> float:
+    """Radius of the largest sphere about ``c`` inside the parent (``centre``, ``radius``),
+    clear of the particles ``near_x``, ``near_r`` and of the walls (``clearance``)."""
+    u = c - centre
+    room = radius - math.sqrt(u @ u)
+    if len(near_r):
+        v = near_x - c
+        room = min(room, float((np.sqrt(np.einsum("ij,ij->i", v, v)) - near_r).min()))
+    return min(room, float(clearance(c[None, :])[0]))
+
+
+def largest_clear_sphere(centre, parent_id, radius, start, k_start, ids, positions, radii,
+                         clearance) -> tuple[np.ndarray, np.ndarray]:
+    """The largest sphere inside each parent that touches no other particle and no wall, as
+    (its centre, its radius / R); never smaller than the sphere given as ``start``,
+    ``k_start`` (the container's ``fit_inside`` contracted by :func:`clear_of_neighbours`).
+
+    Why: :func:`clear_of_neighbours` contracts the pattern about a fixed centre, so a parent
+    pressed deep into one neighbour got a pattern as small as its gap to it. At paper scale a
+    354 um fragment pressed 1.08 of its radius into a 2.3 mm grain (its centre inside it) had
+    its four fragments started at 0.16 um, 1/1,100 of their final radius; with the inertia of
+    such a sphere (I ~ m r^2 at the mass of the final size) their sibling contacts spun them
+    to 5e7 rad/s within the hold's first run (docs/paper-scale.md, twenty-second session). The
+    room inside the parent lies away from the intruder: moving the centre away from the
+    deepest one by (R - gap) / 2 gives R' = (R + gap) / 2 (exact with one intruder; 0.46 R
+    there), and a Nelder-Mead search from the best start refines it among several.
+    ``clearance(points)``: distance of points from the walls (inside positive; Container.clearance()).
+    Deterministic: every MPI rank computes the same from the same particles."""
+    from scipy.optimize import minimize
+    centre = np.atleast_2d(np.asarray(centre, float))
+    start = np.atleast_2d(np.asarray(start, float)).copy()
+    radius = np.asarray(radius, float)
+    k = np.asarray(k_start, float).copy()
+    ids = np.asarray(ids, np.int64)
+    positions = np.asarray(positions, float).reshape(-1, 3)
+    radii = np.asarray(radii, float)
+    for n, (c0, pid, r) in enumerate(zip(centre, np.asarray(parent_id, np.int64), radius)):
+        if k[n] >= 1.0:
+            continue
+        gap = np.linalg.norm(positions - c0, axis=1) - radii
+        # only particles closer than 2R to the centre can bound a sphere inside the parent
+        near = (ids != pid) & (gap < 2.0 * r)
+        x, rr, g = positions[near], radii[near], gap[near]
+        best_c, best = start[n], k[n] * r
+        candidates = []
+        if len(g):
+            j = int(np.argmin(g))
+            d = np.linalg.norm(c0 - x[j])
+            if d > 0:
+                candidates.append(c0 + 0.5 * (r - g[j]) * (c0 - x[j]) / d)
+        for c in candidates:
+            room = _room(c, c0, r, x, rr, clearance)
+            if room > best:
+                best_c, best = c, room
+        scale = 0.1 * r
+        simplex = best_c + np.vstack([np.zeros(3), scale * np.eye(3)])
+        res = minimize(lambda c: -_room(c, c0, r, x, rr, clearance), best_c,
+                       method="Nelder-Mead",
+                       options=dict(initial_simplex=simplex, xatol=1e-4 * r, fatol=1e-5 * r,
+                                    maxiter=600))
+        if -res.fun > best:
+            best_c, best = np.asarray(res.x, float), float(-res.fun)
+        start[n], k[n] = best_c, np.clip(best / r, CLEAR_FLOOR, 1.0)
+    return start, k
 
 
 def contract_fragments(plan: ReplacementPlan, parent_centre, new_centre, k) -> np.ndarray:

@@ -24,6 +24,7 @@ class Container(Protocol):
     def describe_position(self, position: np.ndarray) -> str: ...
     def touching_inside(self, positions: np.ndarray, radii: np.ndarray) -> np.ndarray: ...
     def fit_inside(self, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+    def clearance(self): ...
 
 
 class Cylinder:
@@ -115,6 +116,17 @@ class Cylinder:
         x[:, 2] = np.clip(x[:, 2], self.z_bottom + r, np.maximum(self.z_top - r, self.z_bottom + r))
         return x
 
+    def clearance(self):
+        """A function of points: each one's distance from the nearest wall (positive inside),
+        the walls where they are now (read once: a search calls it hundreds of times)."""
+        radius, bottom, top = self.radius, self.z_bottom, self.z_top
+
+        def distance(points) -> np.ndarray:
+            x = np.asarray(points, float).reshape(-1, 3)
+            return np.minimum.reduce([radius - np.hypot(x[:, 0], x[:, 1]),
+                                      x[:, 2] - bottom, top - x[:, 2]])
+        return distance
+
     def describe_position(self, position: np.ndarray) -> str:
         x = np.asarray(position, float)
         return (f"centre at r = {math.hypot(x[0], x[1]) * 1e3:.3f} mm, z = {x[2] * 1e3:.3f} mm; "
@@ -152,6 +164,6 @@ class Cylinder:
         new = c.copy()
         new[:, :2] += drho[:, None] * unit
         new[:, 2] += dz
-        inside = k >= 1.0
+        inside = k >= 1.0 - 1e-12          # (a free parent's range halves to R less round-off)
         new[inside], k[inside] = c[inside], 1.0
         return new, k

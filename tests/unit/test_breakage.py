@@ -344,3 +344,84 @@ def test_fragments_of_a_parent_pressed_into_neighbours_start_clear_of_them():
     free = plan.parent_of == 4                                # the free parent's pattern as placed
     assert np.array_equal(plan.position[free], before[0][free])
     assert np.array_equal(plan.radius_start[free], before[1][free])
+
+
+def _start_sphere(centre, radius, others_x, others_r, walls=(30e-3, 0.0, 30e-3)):
+    """The fragments' start sphere of one parent (id 1) as the hook finds it: the container's
+    fit, contracted clear of the others (ids 2, 3, ...), then the largest clear sphere."""
+    from pycrush.breakage.replacement import clear_of_neighbours, largest_clear_sphere
+    from pycrush.protocols.container import Cylinder
+    box = Cylinder(_Walls(*walls))
+    ids = np.arange(1, len(others_r) + 2)
+    x = np.vstack([centre, others_x])
+    r = np.r_[radius, others_r]
+    c, k = box.fit_inside([centre], [radius])
+    k0 = np.minimum(k, clear_of_neighbours(c, [1], [radius], ids, x, r))
+    c1, k1 = largest_clear_sphere([centre], [1], [radius], c, k0, ids, x, r, box.clearance())
+    return k0[0], c1[0], k1[0], box
+
+
+def test_a_parent_engulfed_by_a_large_grain_gets_the_room_left_inside_it():
+    """The paper-scale case (twenty-second session): a 354 um parent whose centre lies 28 um
+    inside a 2.34 mm grain. Contracting about its centre gave the floor (k = 1e-3, fragments
+    at 1/1,100 of their size); the largest sphere inside the parent clear of the grain lies on
+    the line of centres, R' = (R + gap) / 2 with gap = d - r_big = -28 um: k = 0.4605."""
+    R, big = 353.6e-6, 2340e-6
+    d = big - 28e-6
+    k0, c, k, _ = _start_sphere(np.array([15e-3, 0.0, 10e-3]), R,
+                                np.array([[15e-3 - d, 0.0, 10e-3]]), [big])
+    assert k0 == pytest.approx(1e-3)                       # the old start: the floor
+    assert k == pytest.approx((R + d - big) / (2 * R), rel=1e-3)
+    assert c[0] - 15e-3 == pytest.approx(0.5 * (R - (d - big)), rel=1e-3)   # away from the grain
+    assert np.linalg.norm(c - [15e-3 - d, 0, 10e-3]) - big >= k * R * (1 - 1e-9)   # clear of it
+    assert np.linalg.norm(c - [15e-3, 0, 10e-3]) + k * R <= R * (1 + 1e-9)         # in the parent
+
+
+def test_the_largest_clear_sphere_between_neighbours_matches_geometry():
+    """Exact cases: a parent (R 1 mm) with one neighbour of its size 0.2 R deep moves 0.1 R
+    away from it and keeps 0.9 R (on the line of centres: (R + gap) / 2); squeezed equally
+    from both sides (0.2 R each, contraction about the centre: 0.8 R) the room is off the
+    axis, where the neighbours' spheres curve away: at y from the axis sqrt(1.8^2 + y^2) - 1
+    = 1 - y (mm) gives y = 0.19 R and 0.81 R; a free parent is not searched."""
+    R = 1e-3
+    x0 = np.array([10e-3, 0.0, 10e-3])
+    pair = np.array([x0 - [1.8e-3, 0, 0], x0 + [1.8e-3, 0, 0]])
+    k0, c, k, _ = _start_sphere(x0, R, pair[:1], [R])
+    assert k0 == pytest.approx(0.8) and k == pytest.approx(0.9, rel=1e-4)
+    assert c - x0 == pytest.approx([0.1 * R, 0, 0], abs=1e-4 * R)
+    k0, c, k, _ = _start_sphere(x0, R, pair, [R, R])
+    assert k0 == pytest.approx(0.8) and k == pytest.approx(0.81, rel=1e-4)
+    assert abs(c[0] - x0[0]) < 1e-3 * R and np.linalg.norm(c - x0) == pytest.approx(0.19 * R, rel=2e-3)
+    k0, c, k, _ = _start_sphere(x0, R, np.array([x0 + [5e-3, 0, 0]]), [R])
+    assert k0 == 1.0 and k == 1.0 and np.array_equal(c, x0)
+
+
+def test_the_largest_clear_sphere_respects_the_walls():
+    """A parent 0.1 R into the bottom plate with a neighbour pressing 0.3 R deep from above
+    (contraction about the fitted centre: 0.65 R; on the axis between plate and neighbour
+    0.8 R; off it more, where the neighbour curves away): the search agrees with an
+    independent constrained optimisation, and the fragments placed by it are in neither the
+    plate nor the neighbour."""
+    R = 1e-3
+    x0 = np.array([0.0, 0.0, 0.9e-3])
+    above = np.array([x0 + [0, 0, 1.7e-3]])
+    k0, c, k, box = _start_sphere(x0, R, above, [R], walls=(30e-3, 0.0, 30e-3))
+    # independently: max rho over (centre, rho) with the three constraints smooth (SLSQP)
+    cons = [dict(type="ineq", fun=lambda v: v[2] - v[3]),
+            dict(type="ineq", fun=lambda v: R - np.linalg.norm(v[:3] - x0) - v[3]),
+            dict(type="ineq", fun=lambda v: np.linalg.norm(v[:3] - above[0]) - R - v[3])]
+    ref = optimize.minimize(lambda v: -v[3], np.r_[x0 + [1e-4, 0, 0], 0.5 * R],
+                            constraints=cons, method="SLSQP", options=dict(ftol=1e-14))
+    assert ref.success and 0.8 * R < ref.x[3] < R                # more than the on-axis 0.8 R
+    assert k0 == pytest.approx(0.65) and k * R == pytest.approx(ref.x[3], rel=1e-4)
+    room = k * R
+    assert box.clearance()(c[None])[0] >= room * (1 - 1e-9)
+    assert np.linalg.norm(c - above[0]) - R >= room * (1 - 1e-9)
+    assert np.linalg.norm(c - x0) + room <= R * (1 + 1e-9)
+    cfg = study_configuration(45)
+    plan = plan_replacement(cfg, [1], [x0], [R], [1e-5], np.zeros((1, 3)), np.zeros((1, 3)),
+                            [0], 100, np.random.default_rng(3))
+    contract_fragments(plan, [x0], c[None], [k])
+    x, r = plan.position, plan.radius_start
+    assert np.all(x[:, 2] - r >= -1e-15)                                      # not in the plate
+    assert np.all(np.linalg.norm(x - above[0], axis=1) - r - R >= -1e-15)     # nor in the grain

@@ -689,3 +689,22 @@ def test_a_holds_runs_keep_the_growth_within_the_skin_bound_with_as_many_runs_as
     # within 10 % of linear's (whole steps cut each run a little short); runs cut at
     # ease_out's peak rate, twice linear's, would be about 84
     assert linear <= ease_out <= 1.1 * linear
+
+
+def test_a_grain_pressed_into_a_large_one_breaks_into_fragments_started_in_its_free_room(tmp_path):
+    """A 1 mm grain placed 1.08 of its radius deep into a 6 mm grain and touching the top
+    plate (the paper-scale case of a small parent engulfed by an original grain) breaks at
+    the first check (F / F_lim 1.7). Its fragments start in the largest sphere inside it
+    clear of the large grain and the plate: 0.49 of its radius here; contracting its
+    pattern about its centre (the rule before) gave 0.24 in this scene and the 1e-3 floor
+    in the paper-scale one, where the centre lay inside the large grain."""
+    Rs, Rb = 1.0e-3, 6.0e-3
+    zb = Rb + 1e-5
+    cfg = config(breakage={"enabled": True, "configuration": 4},
+                 compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.01,
+                              "snapshot_interval_mm": 0.01})
+    placed_driver(cfg, tmp_path, [[0, 0, zb], [0, 0, zb + Rb - 0.08 * Rs]], [Rb, Rs]).run()
+    checks, events = read_table(tmp_path / "results.h5", "checks"), read_table(tmp_path / "results.h5", "events")
+    first = np.flatnonzero(checks["broken"] > 0)[0]
+    assert events["parent_id"][0] == 2 and events["ratio"][0] > 1.3
+    assert 0.45 < checks["contraction_min"][first] < 0.55
