@@ -65,6 +65,7 @@ def ramp_radius(radius_start, radius_final, age, duration):
 
 
 CLEAR_FLOOR = 1e-3    # a contraction never below this (a centre inside a neighbour)
+ROOM_SEARCH_BELOW = 0.5   # contractions about the centre below this are searched for more room
 
 
 def clear_of_neighbours(centre, parent_id, radius, ids, positions, radii) -> np.ndarray:
@@ -108,8 +109,9 @@ def _room(c, centre, radius, near_x, near_r, clearance) -> float:
 def largest_clear_sphere(centre, parent_id, radius, start, k_start, ids, positions, radii,
                          clearance) -> tuple[np.ndarray, np.ndarray]:
     """The largest sphere inside each parent that touches no other particle and no wall, as
-    (its centre, its radius / R); never smaller than the sphere given as ``start``,
-    ``k_start`` (the container's ``fit_inside`` contracted by :func:`clear_of_neighbours`).
+    (its centre, its radius / R), for every parent whose sphere given as ``start``,
+    ``k_start`` (the container's ``fit_inside`` contracted by :func:`clear_of_neighbours`)
+    is below ``ROOM_SEARCH_BELOW`` of its radius; never smaller than that sphere.
 
     Why: :func:`clear_of_neighbours` contracts the pattern about a fixed centre, so a parent
     pressed deep into one neighbour got a pattern as small as its gap to it. At paper scale a
@@ -119,7 +121,11 @@ def largest_clear_sphere(centre, parent_id, radius, start, k_start, ids, positio
     to 5e7 rad/s within the hold's first run (docs/paper-scale.md, twenty-second session). The
     room inside the parent lies away from the intruder: moving the centre away from the
     deepest one by (R - gap) / 2 gives R' = (R + gap) / 2 (exact with one intruder; 0.46 R
-    there), and a Nelder-Mead search from the best start refines it among several.
+    there), and a Nelder-Mead search from the best start refines it among several. Only
+    parents with less than half their radius are searched: there the start is at least
+    1.5x smaller than the room (one intruder), while a parent 0.2 R into a neighbour, the
+    common case, would gain 0.9 against 0.8 R at a shift of its fragments' centre by 0.1 R
+    and about 4 ms of Python.
     ``clearance(points)``: distance of points from the walls (inside positive; Container.clearance()).
     Deterministic: every MPI rank computes the same from the same particles."""
     from scipy.optimize import minimize
@@ -131,7 +137,7 @@ def largest_clear_sphere(centre, parent_id, radius, start, k_start, ids, positio
     positions = np.asarray(positions, float).reshape(-1, 3)
     radii = np.asarray(radii, float)
     for n, (c0, pid, r) in enumerate(zip(centre, np.asarray(parent_id, np.int64), radius)):
-        if k[n] >= 1.0:
+        if k[n] >= ROOM_SEARCH_BELOW:
             continue
         gap = np.linalg.norm(positions - c0, axis=1) - radii
         # only particles closer than 2R to the centre can bound a sphere inside the parent

@@ -378,33 +378,36 @@ def test_a_parent_engulfed_by_a_large_grain_gets_the_room_left_inside_it():
 
 
 def test_the_largest_clear_sphere_between_neighbours_matches_geometry():
-    """Exact cases: a parent (R 1 mm) with one neighbour of its size 0.2 R deep moves 0.1 R
-    away from it and keeps 0.9 R (on the line of centres: (R + gap) / 2); squeezed equally
-    from both sides (0.2 R each, contraction about the centre: 0.8 R) the room is off the
-    axis, where the neighbours' spheres curve away: at y from the axis sqrt(1.8^2 + y^2) - 1
-    = 1 - y (mm) gives y = 0.19 R and 0.81 R; a free parent is not searched."""
+    """Exact cases: a parent (R 1 mm) with one neighbour of its size 0.6 R deep (contracted
+    about its centre: 0.4 R) moves 0.3 R away from it and keeps 0.7 R (on the line of
+    centres: (R + gap) / 2); squeezed equally from both sides, 0.6 R each, the room is off
+    the axis, where the neighbours' spheres curve away: at y from the axis sqrt(1.4^2 + y^2)
+    - 1 = 1 - y (mm) gives y = 0.51 R and 0.49 R. Parents with half their radius or more
+    (0.2 R into a neighbour: 0.8 R) and free parents are not searched."""
     R = 1e-3
     x0 = np.array([10e-3, 0.0, 10e-3])
-    pair = np.array([x0 - [1.8e-3, 0, 0], x0 + [1.8e-3, 0, 0]])
+    pair = np.array([x0 - [1.4e-3, 0, 0], x0 + [1.4e-3, 0, 0]])
     k0, c, k, _ = _start_sphere(x0, R, pair[:1], [R])
-    assert k0 == pytest.approx(0.8) and k == pytest.approx(0.9, rel=1e-4)
-    assert c - x0 == pytest.approx([0.1 * R, 0, 0], abs=1e-4 * R)
+    assert k0 == pytest.approx(0.4) and k == pytest.approx(0.7, rel=1e-4)
+    assert c - x0 == pytest.approx([0.3 * R, 0, 0], abs=1e-4 * R)
     k0, c, k, _ = _start_sphere(x0, R, pair, [R, R])
-    assert k0 == pytest.approx(0.8) and k == pytest.approx(0.81, rel=1e-4)
-    assert abs(c[0] - x0[0]) < 1e-3 * R and np.linalg.norm(c - x0) == pytest.approx(0.19 * R, rel=2e-3)
+    assert k0 == pytest.approx(0.4) and k == pytest.approx(0.49, rel=1e-4)
+    assert abs(c[0] - x0[0]) < 1e-3 * R and np.linalg.norm(c - x0) == pytest.approx(0.51 * R, rel=2e-3)
+    k0, c, k, _ = _start_sphere(x0, R, np.array([x0 - [1.8e-3, 0, 0]]), [R])
+    assert k0 == pytest.approx(0.8) and k == k0 and np.array_equal(c, x0)
     k0, c, k, _ = _start_sphere(x0, R, np.array([x0 + [5e-3, 0, 0]]), [R])
     assert k0 == 1.0 and k == 1.0 and np.array_equal(c, x0)
 
 
 def test_the_largest_clear_sphere_respects_the_walls():
-    """A parent 0.1 R into the bottom plate with a neighbour pressing 0.3 R deep from above
-    (contraction about the fitted centre: 0.65 R; on the axis between plate and neighbour
-    0.8 R; off it more, where the neighbour curves away): the search agrees with an
+    """A parent 0.1 R into the bottom plate with a neighbour pressing 0.6 R deep from above
+    (contraction about the fitted centre: 0.35 R; on the axis between plate and neighbour
+    0.65 R; off it more, where the neighbour curves away): the search agrees with an
     independent constrained optimisation, and the fragments placed by it are in neither the
     plate nor the neighbour."""
     R = 1e-3
     x0 = np.array([0.0, 0.0, 0.9e-3])
-    above = np.array([x0 + [0, 0, 1.7e-3]])
+    above = np.array([x0 + [0, 0, 1.4e-3]])
     k0, c, k, box = _start_sphere(x0, R, above, [R], walls=(30e-3, 0.0, 30e-3))
     # independently: max rho over (centre, rho) with the three constraints smooth (SLSQP)
     cons = [dict(type="ineq", fun=lambda v: v[2] - v[3]),
@@ -412,8 +415,8 @@ def test_the_largest_clear_sphere_respects_the_walls():
             dict(type="ineq", fun=lambda v: np.linalg.norm(v[:3] - above[0]) - R - v[3])]
     ref = optimize.minimize(lambda v: -v[3], np.r_[x0 + [1e-4, 0, 0], 0.5 * R],
                             constraints=cons, method="SLSQP", options=dict(ftol=1e-14))
-    assert ref.success and 0.8 * R < ref.x[3] < R                # more than the on-axis 0.8 R
-    assert k0 == pytest.approx(0.65) and k * R == pytest.approx(ref.x[3], rel=1e-4)
+    assert ref.success and 0.65 * R < ref.x[3] < R               # more than the on-axis 0.65 R
+    assert k0 == pytest.approx(0.35) and k * R == pytest.approx(ref.x[3], rel=1e-4)
     room = k * R
     assert box.clearance()(c[None])[0] >= room * (1 - 1e-9)
     assert np.linalg.norm(c - above[0]) - R >= room * (1 - 1e-9)
