@@ -126,7 +126,8 @@ def largest_clear_sphere(centre, parent_id, radius, start, k_start, ids, positio
     1.5x smaller than the room (one intruder), while a parent 0.2 R into a neighbour, the
     common case, would gain 0.9 against 0.8 R at a shift of its fragments' centre by 0.1 R
     and about 4 ms of Python.
-    ``clearance(points)``: distance of points from the walls (inside positive; Container.clearance()).
+    ``clearance(points)``: distance of points from the walls, inside positive
+    (``Container.clearance()``).
     Deterministic: every MPI rank computes the same from the same particles."""
     from scipy.optimize import minimize
     centre = np.atleast_2d(np.asarray(centre, float))
