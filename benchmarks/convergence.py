@@ -93,6 +93,12 @@ def variants_for(base: dict) -> dict:
                                               "hold_ramp_steps": "x0.5"}}
         v["ease_out_ramp_half"] = {"breakage": {"hold_ramp_profile": "ease_out",
                                                 "hold_ramp_steps": "x0.5"}}
+        # the hold at twice the original grains' step (hold_timestep_factor, the masses
+        # following the contacts' stiffness keep it stable), with the ramp as it is in steps
+        # (so twice as long in time) and with half of it (the same time as the default's)
+        v["hold_step_double"] = {"breakage": {"hold_timestep_factor": 2.0}}
+        v["hold_step_double_ramp_half"] = {"breakage": {"hold_timestep_factor": 2.0,
+                                                        "hold_ramp_steps": "x0.5"}}
         # holds that move only the breaking grains' region, k parent radii beyond each
         # parent's surface (off, 0, by default: docs/breakage.md, expansion stage 5); the
         # smaller k, the cheaper the hold and the more of the far field left unrelaxed

@@ -86,6 +86,11 @@ def _check_consistency(cfg: Config) -> None:
         raise ConfigError(f"[compression].checkpoint_interval_mm = {c.checkpoint_interval_mm:g}: must "
                           f"be 0 (checkpoints at snapshots only) or < snapshot_interval_mm = "
                           f"{c.snapshot_interval_mm:g} (a checkpoint is written at every snapshot)")
+    b = cfg.breakage
+    if b.hold_timestep_factor > 1.0 and not (b.hold_mass_scaling and b.hold_stable_omega_dt > 0.0):
+        raise ConfigError(f"[breakage].hold_timestep_factor = {b.hold_timestep_factor:g}: above 1 it "
+                          f"needs hold_mass_scaling = true and hold_stable_omega_dt > 0 (they keep "
+                          f"the particles stable at the longer step); must be <= 1 here")
 
 
 # Above this time-step safety factor the Rayleigh step stops being accurate at MPa stresses

@@ -289,7 +289,7 @@ class StaticHold:
         held = {w: engine.wall_velocity(w) for w in ctx.container.walls}
         for w in held:
             engine.set_wall_velocity(w, 0.0)
-        dt = ctx.stable_timestep(hook.radius_min0)
+        dt = b.hold_timestep_factor * ctx.stable_timestep(hook.radius_min0)
         engine.set_timestep(dt)
         self._scale(ctx)
         self.stiffened = set()

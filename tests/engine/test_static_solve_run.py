@@ -176,6 +176,27 @@ def test_holds_stay_stable_at_more_than_twice_the_step(tmp_path):
     assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)
 
 
+def test_a_hold_at_twice_the_step_ends_on_the_rule_at_the_step_it_was_given(tmp_path):
+    """[breakage].hold_timestep_factor = 2: the hold's step is twice the original grains'
+    safe Rayleigh step (exactly: hold time / hold steps), and with the masses following the contacts' stiffness every hold still ends on the halt
+    rule, static, with the ramp run in full."""
+    import dataclasses
+    from pycrush.run.driver import stable_timestep
+    cfg = hex_config(expansion="static_solve", hold_ramp_steps=RAMP, hold_max_steps=CAP)
+    cfg = dataclasses.replace(cfg, breakage=dataclasses.replace(cfg.breakage, hold_timestep_factor=2.0))
+    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
+    driver.run()
+    ch = read_table(tmp_path / "results.h5", "checks")
+    holds = ch["hold_steps"] > 0
+    assert holds.sum() >= 2
+    assert np.all(ch["hold_end"][holds] == 1)
+    assert np.all(ch["hold_steps"][holds] >= RAMP)
+    assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)
+    assert np.all(ch["stiffened"][holds] > 0)
+    dt_hold = ch["hold_time"][holds] / ch["hold_steps"][holds]
+    assert dt_hold == pytest.approx(2.0 * stable_timestep(cfg, HEX_R), rel=1e-6)
+
+
 def test_multi_neighbour_lists_give_the_run_of_bin(solved, tmp_path):
     """[numerics].neighbor_style = "multi" bins particles by size; the pairs it finds are
     bin's, only their order differs, so sums differ in the last bits. Up to the first breakage

@@ -46,6 +46,12 @@ def test_shipped_inputs_load(root):
     ({"numerics": {"contact_law": "hooke"}}, r"\[numerics\]\.contact_law = 'hooke': must be one of 'hertz/material', 'hertz/history'"),
     ({"numerics": {"omp_threads": 0}}, r"\[numerics\]\.omp_threads = 0: must be an int in \[1, 256\]"),
     ({"run": {"preset": "fastest"}}, r"\[run\]\.preset = 'fastest': must be one of '', 'fast'"),
+    ({"breakage": {"hold_timestep_factor": 5.0}}, r"\[breakage\]\.hold_timestep_factor = 5.0: must be a float in \(0, 4\]"),
+    # a longer hold step is only stable with the masses that follow the contacts' stiffness
+    ({"breakage": {"hold_timestep_factor": 2.0, "hold_stable_omega_dt": 0.0}},
+     r"\[breakage\]\.hold_timestep_factor = 2: above 1 it needs hold_mass_scaling = true and hold_stable_omega_dt > 0"),
+    ({"breakage": {"hold_timestep_factor": 1.5, "hold_mass_scaling": False}},
+     r"\[breakage\]\.hold_timestep_factor = 1.5: above 1 it needs"),
 ])
 def test_bad_inputs_name_the_key(data, message):
     with pytest.raises(ConfigError, match=message) as exc:
