@@ -170,7 +170,10 @@ def generation_mean_of(mass_percent: str) -> float:
     return mean_generation(np.arange(len(m)), m) if m else np.nan
 
 
-def claims_doc(rows: list[dict]) -> str:
+def claims_doc(rows: list[dict], specimen: str = "") -> str:
+    """The claims page of ``rows``. ``specimen``: what the one specimen of every row is, for a
+    table whose runs were all compressed from one packing other than the study's own (the
+    page's opening then says that instead of "the one specimen the study prepares")."""
     from pycrush.analysis.ensemble import CONFIDENCE, mean_se, mean_se_text
     from pycrush.study import claims
     by_n: dict[int, list[dict]] = {}
@@ -189,10 +192,11 @@ def claims_doc(rows: list[dict]) -> str:
              f"from docs/paper-scale-study-runs.csv ({len(rows)} runs: "
              + ", ".join(f"{len(by_n[n])} with {n} fragments" for n in order) + "). "
              "Every run is `inputs/self_organization.toml` (845 grains, the paper's table), "
-             "breakage seeds on the one specimen the study prepares"
-             + (f" except {len(other)} run(s) on other packings of the same file (a specimen "
-                f"prepared on another number of ranks or another CPU: their source column), "
-                f"whose scatter includes the specimen's" if other else "")
+             + (f"breakage seeds on one specimen: {specimen}" if specimen else
+                "breakage seeds on the one specimen the study prepares"
+                + (f" except {len(other)} run(s) on other packings of the same file (a specimen "
+                   f"prepared on another number of ranks or another CPU: their source column), "
+                   f"whose scatter includes the specimen's" if other else ""))
              + "; the table's columns say where and with which code each run was made. "
              "docs/paper-comparison.md discusses them.", ""]
     if len(order) >= 2:
@@ -274,6 +278,8 @@ def main(argv=None) -> None:
     c = sub.add_parser("claims", help="the claims and per-configuration means from the table")
     c.add_argument("--table", type=Path, default=TABLE)
     c.add_argument("--doc", help="write docs/paper-scale-study-<DOC>.md")
+    c.add_argument("--specimen", default="", help="what the one specimen of every row is, where "
+                   "the table's runs share a packing that is not the study's own")
     f = sub.add_parser("figures", help="the study report's figures from the runs' compact analyses")
     f.add_argument("--table", type=Path, default=TABLE)
     f.add_argument("--analyses", type=Path, default=ANALYSES)
@@ -295,7 +301,7 @@ def main(argv=None) -> None:
         for p in figures(rows, out, args.analyses):
             print(f"wrote {p}")
         return
-    text = claims_doc(rows)
+    text = claims_doc(rows, args.specimen)
     if args.doc:
         out = HERE / "docs" / f"paper-scale-study-{args.doc}.md"
         out.write_text(text)

@@ -351,6 +351,11 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     for line in claims_rows:
         assert line in doc
     assert "| 4 | 1 |" in doc and "run folder (seed-1)" in doc
+    assert "the one specimen the study prepares" in doc
+    # a table whose runs share another packing says which, and not the study's specimen
+    other = ps.claims_doc(rows, specimen="a packing made on another CPU")
+    assert "breakage seeds on one specimen: a packing made on another CPU" in other
+    assert "the one specimen the study prepares" not in other
     # every run's row shows numbers to what they resolve, not the table's full precision
     every = [l for l in doc.split("## Every run")[1].splitlines() if l.startswith("| 4 | 1 |")]
     cells = every[0].split(" | ")
