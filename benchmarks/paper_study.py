@@ -27,6 +27,10 @@ as one row of the committed table ``docs/paper-scale-study-runs.csv``:
   bands per configuration, and the first seed of each overlaid) from those files; with
   ``--doc NAME`` into docs/paper-scale-study-<NAME>/ (PNG).
 
+Runs compressed from another packing than the study's own go to a table of their own
+(``--table``, ``--analyses``; ``claims --specimen TEXT`` says what their one specimen is):
+docs/paper-scale-study-one-specimen.csv holds the runs on 45/seed 2's packing.
+
 Rows whose run folder was not kept (runs made before this script) were copied from the tables
 of docs/paper-comparison.md by hand; their ``source`` column says so, and numbers the doc did
 not give are empty.
@@ -170,7 +174,7 @@ def generation_mean_of(mass_percent: str) -> float:
     return mean_generation(np.arange(len(m)), m) if m else np.nan
 
 
-def claims_doc(rows: list[dict], specimen: str = "") -> str:
+def claims_doc(rows: list[dict], specimen: str = "", table: Path = TABLE) -> str:
     """The claims page of ``rows``. ``specimen``: what the one specimen of every row is, for a
     table whose runs were all compressed from one packing other than the study's own (the
     page's opening then says that instead of "the one specimen the study prepares")."""
@@ -189,7 +193,7 @@ def claims_doc(rows: list[dict], specimen: str = "") -> str:
     other = [r for r in rows if "packing" in str(r.get("source", ""))]
     lines = ["# The paper-scale study, run by run", "",
              f"Written by `benchmarks/paper_study.py claims` on {datetime.date.today().isoformat()} "
-             f"from docs/paper-scale-study-runs.csv ({len(rows)} runs: "
+             f"from {_shown(table)} ({len(rows)} runs: "
              + ", ".join(f"{len(by_n[n])} with {n} fragments" for n in order) + "). "
              "Every run is `inputs/self_organization.toml` (845 grains, the paper's table), "
              + (f"breakage seeds on one specimen: {specimen}" if specimen else
@@ -249,6 +253,12 @@ def claims_doc(rows: list[dict], specimen: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _shown(path: Path) -> str:
+    """A path as the page shows it: inside the repository, relative to it."""
+    path = Path(path).resolve()
+    return str(path.relative_to(HERE)) if path.is_relative_to(HERE) else path.name
+
+
 def figures(rows: list[dict], out: Path, analyses: Path = ANALYSES) -> list[Path]:
     """The study report's figures from the runs' compact analyses (PNG only)."""
     from pycrush.study.report import study_figures
@@ -301,7 +311,7 @@ def main(argv=None) -> None:
         for p in figures(rows, out, args.analyses):
             print(f"wrote {p}")
         return
-    text = claims_doc(rows, args.specimen)
+    text = claims_doc(rows, args.specimen, args.table)
     if args.doc:
         out = HERE / "docs" / f"paper-scale-study-{args.doc}.md"
         out.write_text(text)

@@ -107,7 +107,9 @@ def evaluate(runs: dict[int, list[dict]], seeds: dict[int, list[int]] | None = N
         steps = np.sign(np.diff(means))
         monotonic = ("–" if len(order) < 3 or not np.all(np.isfinite(means)) else
                      "yes" if (np.all(steps > 0) or np.all(steps < 0)) else "no")
-        one_seed = min(ens[n][2] for n in order) < 2
+        # the verdict's test is between the two ends: a middle configuration with one run
+        # takes nothing from it (it is in the trend's test only)
+        one_seed = min(a[2], b[2]) < 2
         t = trend([[h.get(key, np.nan) for h in runs[n]] for n in order],
                   blocks=None if seeds is None else [seeds[n] for n in order])
         row.update(change=(float(d), se), p=w["p"], test=test, monotonic=monotonic,

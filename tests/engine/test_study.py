@@ -356,6 +356,9 @@ def test_the_paper_study_table_gives_the_claims_the_study_report_gives(tiny_stud
     other = ps.claims_doc(rows, specimen="a packing made on another CPU")
     assert "breakage seeds on one specimen: a packing made on another CPU" in other
     assert "the one specimen the study prepares" not in other
+    # the page names the table it was written from (not the study's own table)
+    assert "from docs/paper-scale-study-runs.csv (4 runs" in doc
+    assert f"from {table.name} (4 runs" in ps.claims_doc(rows, table=table)
     # every run's row shows numbers to what they resolve, not the table's full precision
     every = [l for l in doc.split("## Every run")[1].splitlines() if l.startswith("| 4 | 1 |")]
     cells = every[0].split(" | ")

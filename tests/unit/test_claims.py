@@ -33,6 +33,16 @@ def test_one_seed_gives_the_sign_only_and_says_so():
     assert _row(claims.evaluate(runs), "events")["verdict"] == "held (one seed)"
 
 
+def test_a_middle_configuration_with_one_run_leaves_the_ends_welch_verdict():
+    # 4 and 45 with two runs each are Welch's test; 9 with one run only enters the trend.
+    # (It marked every verdict "one seed", by the sign alone, until 2026-12-24.)
+    runs = _runs({4: [600.0, 640.0], 9: [420.0], 45: [200.0, 210.0]}, "events")
+    r = _row(claims.evaluate(runs), "events")
+    assert r["test"] == "Welch" and r["verdict"] == "held"
+    runs = _runs({4: [0.10, 0.20], 9: [0.15], 45: [0.16, 0.11]}, "relative_breakage")
+    assert _row(claims.evaluate(runs), "relative_breakage")["verdict"] == "not resolved"
+
+
 def test_a_non_monotonic_change_is_reported():
     runs = _runs({4: [5.0, 5.1], 9: [6.0, 6.1], 21: [4.0, 4.1], 45: [3.0, 3.1]}, "normal_force_mean_N")
     r = _row(claims.evaluate(runs), "normal_force_mean_N")
