@@ -97,6 +97,8 @@ def variants_for(base: dict) -> dict:
         # following the contacts' stiffness keep it stable), with the ramp as it is in steps
         # (so twice as long in time) and with half of it (the same time as the default's)
         v["hold_step_double"] = {"breakage": {"hold_timestep_factor": 2.0}}
+        v["hold_step_half"] = {"breakage": {"hold_timestep_factor": 0.5}}
+        v["hold_step_x1.5"] = {"breakage": {"hold_timestep_factor": 1.5}}
         v["hold_step_double_ramp_half"] = {"breakage": {"hold_timestep_factor": 2.0,
                                                         "hold_ramp_steps": "x0.5"}}
         # holds that move only the breaking grains' region, k parent radii beyond each

@@ -314,18 +314,19 @@ class BreakageSection:
     hold_mass_scaling: bool = _spec(True, doc="static_solve: during a hold, particles lighter than "
                                               "the lightest original grain get the mass that makes "
                                               "them stable at its step (true masses come back after)")
-    # 1 by default. A held solve's masses are the solver's: with the stiffness bound below
-    # every particle whose contacts would be unstable at a longer step gets the inertia that
-    # makes it stable there (PFC's density scaling), so the step of the hold need not be the
-    # original grains' Rayleigh step; what a longer one changes is measured as ensembles
-    # (docs/convergence-static_solve.md)
+    # 1 by default, and measured converged there: 0.5 gives the same (45 fragments, 16 seeds
+    # a side). A longer step stays stable (the stiffness bound below raises the masses it
+    # would make unstable) but is not the same physics: each hold ends in a static state
+    # with less of the specimen's stress (median 0.884 of it kept at 2x against 0.953),
+    # B_r -14 % at 1.5x and -38 % at 2x (docs/convergence-static_solve.md)
     hold_timestep_factor: float = _spec(1.0, lo=0.0, lo_open=True, hi=4.0,
                                         doc="static_solve: the hold's time step is this times "
                                             "[numerics].timestep_safety x the Rayleigh step of the "
                                             "smallest original grain (above 1 it needs "
                                             "hold_mass_scaling and hold_stable_omega_dt > 0, which "
                                             "raise the masses the longer step would make unstable); "
-                                            "hold_ramp_steps and hold_max_steps stay in steps")
+                                            "hold_ramp_steps and hold_max_steps stay in steps; "
+                                            "above 1 it breaks measurably less)")
     hold_stable_omega_dt: float = _spec(0.8, lo=0.0, hi=2.0,
                                         doc="static_solve, with hold_mass_scaling: after every run of "
                                             "a hold each particle's mass is raised where its contacts' "
