@@ -154,6 +154,24 @@ def test_a_grain_held_only_by_the_plates_ends_its_hold_on_the_rule(tmp_path):
     assert res["ran"] < 500, res
 
 
+def _hex_holds_static(tmp_path, numerics=None, breakage=None):
+    """The hexagonal-layer scene's static-solve run with ``numerics`` / ``breakage`` keys
+    changed; asserts that every hold ended static on the halt rule with masses raised to
+    their contacts' stiffness, and returns (cfg, checks table, hold rows)."""
+    import dataclasses
+    cfg = hex_config(expansion="static_solve", hold_ramp_steps=RAMP, hold_max_steps=CAP)
+    cfg = dataclasses.replace(cfg, numerics=dataclasses.replace(cfg.numerics, **(numerics or {})),
+                              breakage=dataclasses.replace(cfg.breakage, **(breakage or {})))
+    placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps").run()
+    ch = read_table(tmp_path / "results.h5", "checks")
+    holds = ch["hold_steps"] > 0
+    assert holds.sum() >= 2
+    assert np.all(ch["hold_end"][holds] == 1)
+    assert np.all(ch["stiffened"][holds] > 0)
+    assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)
+    return cfg, ch, holds
+
+
 def test_holds_stay_stable_at_more_than_twice_the_step(tmp_path):
     """A hard case: the hexagonal-layer scene at timestep_safety 0.45 (2.25x the default).
     The hold's masses of size alone (the Rayleigh rule) do not bound a fragment's stiffness,
@@ -163,36 +181,18 @@ def test_holds_stay_stable_at_more_than_twice_the_step(tmp_path):
     study specimen, a quarter of all held steps), and at this step, with masses of size
     alone, a fragment left the box at step 169,630 (2026-12-17). With the masses following
     each contact's stiffness (StaticHold._stabilize) every hold ends on the halt rule."""
-    import dataclasses
-    cfg = hex_config(expansion="static_solve", hold_ramp_steps=RAMP, hold_max_steps=CAP)
-    cfg = dataclasses.replace(cfg, numerics=dataclasses.replace(cfg.numerics, timestep_safety=0.45))
-    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
-    driver.run()
-    ch = read_table(tmp_path / "results.h5", "checks")
-    holds = ch["hold_steps"] > 0
-    assert holds.sum() >= 2
-    assert np.all(ch["hold_end"][holds] == 1)
-    assert np.all(ch["stiffened"][holds] > 0)
-    assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)
+    _hex_holds_static(tmp_path, numerics={"timestep_safety": 0.45})
 
 
 def test_a_hold_at_twice_the_step_ends_on_the_rule_at_the_step_it_was_given(tmp_path):
     """[breakage].hold_timestep_factor = 2: the hold's step is twice the original grains'
-    safe Rayleigh step (exactly: hold time / hold steps), and with the masses following the contacts' stiffness every hold still ends on the halt
-    rule, static, with the ramp run in full."""
-    import dataclasses
+    safe Rayleigh step (exactly: hold time / hold steps), and with the masses following the
+    contacts' stiffness every hold still ends on the halt rule, static, with the ramp run in
+    full. (Stable is not the same physics: at 2x the small study specimen breaks a third
+    less, docs/convergence-static_solve.md.)"""
     from pycrush.run.driver import stable_timestep
-    cfg = hex_config(expansion="static_solve", hold_ramp_steps=RAMP, hold_max_steps=CAP)
-    cfg = dataclasses.replace(cfg, breakage=dataclasses.replace(cfg.breakage, hold_timestep_factor=2.0))
-    driver = placed_driver(cfg, tmp_path, *hex_layer(HEX_R), engine="lammps")
-    driver.run()
-    ch = read_table(tmp_path / "results.h5", "checks")
-    holds = ch["hold_steps"] > 0
-    assert holds.sum() >= 2
-    assert np.all(ch["hold_end"][holds] == 1)
+    cfg, ch, holds = _hex_holds_static(tmp_path, breakage={"hold_timestep_factor": 2.0})
     assert np.all(ch["hold_steps"][holds] >= RAMP)
-    assert np.all(ch["unbalanced_ratio"][holds] < cfg.breakage.hold_tolerance)
-    assert np.all(ch["stiffened"][holds] > 0)
     dt_hold = ch["hold_time"][holds] / ch["hold_steps"][holds]
     assert dt_hold == pytest.approx(2.0 * stable_timestep(cfg, HEX_R), rel=1e-6)
 
