@@ -326,7 +326,7 @@ class BreakageSection:
                                             "hold_mass_scaling and hold_stable_omega_dt > 0, which "
                                             "raise the masses the longer step would make unstable); "
                                             "hold_ramp_steps and hold_max_steps stay in steps; "
-                                            "above 1 it breaks measurably less)")
+                                            "above 1 each hold keeps less stress and less breaks")
     hold_stable_omega_dt: float = _spec(0.8, lo=0.0, hi=2.0,
                                         doc="static_solve, with hold_mass_scaling: after every run of "
                                             "a hold each particle's mass is raised where its contacts' "
