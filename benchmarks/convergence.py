@@ -98,6 +98,7 @@ def variants_for(base: dict) -> dict:
         # (so twice as long in time) and with half of it (the same time as the default's)
         v["hold_step_double"] = {"breakage": {"hold_timestep_factor": 2.0}}
         v["hold_step_half"] = {"breakage": {"hold_timestep_factor": 0.5}}
+        v["hold_step_quarter"] = {"breakage": {"hold_timestep_factor": 0.25}}
         v["hold_step_x1.5"] = {"breakage": {"hold_timestep_factor": 1.5}}
         v["hold_step_double_ramp_half"] = {"breakage": {"hold_timestep_factor": 2.0,
                                                         "hold_ramp_steps": "x0.5"}}

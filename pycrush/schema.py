@@ -178,6 +178,12 @@ class NumericsSection:
                                    "fails) or builtin (LAMMPS' pair/local and contact/atom, which "
                                    "build a list of their own after every re-neighbouring); the "
                                    "same contacts to the bit")
+    walls_near_only: bool = _spec(True, doc="the wall fixes look only at the particles that "
+                                            "could touch their wall before they are looked at "
+                                            "again (a group renewed at every neighbour build by "
+                                            "a pycrush plugin built once with g++; every particle "
+                                            "where that fails): the same forces to the bit, the "
+                                            "walls a third of a paper-scale step before")
     thermo_every: int = _spec(1000, lo=1)
     contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
                              doc="hertz/material: pair granular, Tsuji damping (faithful); "

@@ -207,6 +207,10 @@ class FakeContacts:
         return float(c.normal_force.max()) if len(c) else 0.0
 
     # ---- walls
+    def walls_near_only(self, margin: float, speed: float) -> bool:
+        """Not applied: this engine's walls look at every particle (the same forces)."""
+        return False
+
     def define_walls(self, codes: Mapping[str, int]) -> None:
         missing = [w for w in codes if w not in self._wall_geometry]
         if missing:

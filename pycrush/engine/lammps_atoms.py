@@ -34,6 +34,9 @@ class LammpsAtoms:
             raise EngineError(f"create_particles: asked for {n} particles, LAMMPS created "
                               f"{self.natoms - before} (positions outside the box?)")
         self.set_per_atom(ids, radius=radius, mass=mass, **values)
+        # the wall fixes act on group pc_walls (templates/walls.lmp): new particles join it
+        # (with walls_near_only its plugin takes out those far from a wall at the next run)
+        self.command("group pc_walls union all")
         self._topology_changed = self._rebalance_due = True
 
     def set_per_atom(self, ids: np.ndarray, **values) -> None:

@@ -125,10 +125,22 @@ class Protocol:
                   walls=Cylinder.template_values(now), particles=particles)
         engine.restart_clock(state["step"], state["time"])
         self.container = self.make_container(engine)
-        engine.define_walls(self.container.walls)
+        self.define_walls(engine)
         engine.set_wall_state(state["walls"])
         driver.set_container(self.container)
         return self.container
+
+    def define_walls(self, engine) -> None:
+        """The container's walls to the engine, and (``[numerics].walls_near_only``) the wall
+        fixes kept to the particles near them: within 1.25 neighbour skins of touching, which
+        covers half a skin of motion between neighbour builds, a quarter of growth within a
+        run (hold_growth_per_run <= 0.25) and the quarter a wall may travel before the group
+        is renewed (at the fastest plate or servo speed of this configuration)."""
+        engine.define_walls(self.container.walls)
+        if self.cfg.numerics.walls_near_only:
+            speed = max(self.cfg.compression.plate_speed_m_s,
+                        self.cfg.consolidation.servo_speed_max_m_s)
+            engine.walls_near_only(1.25 * self.neighbor_skin(), speed)
 
     def run_stage(self, stage: str, driver, resume: dict | None) -> None:
         """Run ``stage`` (a method of that name taking the driver and the checkpoint state

@@ -76,7 +76,7 @@ class Oedometer(Protocol):
     def setup(self, driver) -> Cylinder:
         self.send(driver, "system")
         self.container = Cylinder(driver.engine)
-        driver.engine.define_walls(self.container.walls)
+        self.define_walls(driver.engine)
         return self.container
 
     def get_state(self) -> dict:

@@ -126,7 +126,7 @@ class SingleGrain(Protocol):
         engine.clear()
         self.send(driver, "system", walls=self._walls(d))
         self.container = Cylinder(engine)
-        engine.define_walls(self.container.walls)
+        self.define_walls(engine)
         driver.set_container(self.container)
         return self.container
 

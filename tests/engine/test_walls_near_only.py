@@ -1,0 +1,121 @@
+"""The wall fixes kept to the particles near a wall (``[numerics].walls_near_only``, the
+pycrush plugin ``fix near/walls``) give the run of the walls on every particle, bit for bit.
+
+Two scenes whose runs would differ if a particle that touches a wall were ever left out of
+the group the wall fixes act on (its wall force and contact history would be missing):
+
+- the hexagonal layer of seven 3 mm grains crushed with 4-fragment breakage and static-solve
+  holds: particles are created (fragments of a parent touching both plates, some of them in
+  its middle, more than the margin from any wall) and grow inside LAMMPS within runs;
+- two square layers of nine 2 mm grains on the plates, one grain between their centres, and
+  one free grain between the layers, 2 mm from each plate and 1.4 mm from the side wall
+  (out of the group: the margin is 1.25 skins, 0.25 mm), shot at 1 m/s towards the side
+  wall: it reaches it after 1.4 ms and bounces back (the run lasts 2.5 ms); left out of
+  the group it would fly through the wall.
+
+Each runs twice, with and without the plugin, and everything written must be equal to the
+bit. Both also assert that the group left particles out, so the comparison is not between
+two runs of the same thing.
+"""
+import dataclasses
+
+import numpy as np
+
+from pycrush.io.store import read_table
+from pycrush.run.hooks import Hook
+from scenes import HEX_R, config, hex_config, hex_layer, placed_driver
+
+TABLES = ("events", "checks", "compression")
+
+
+class Watch(Hook):
+    """After every chunk: the share of particles the wall fixes looked at, and the x
+    velocity of particle ``pid``."""
+    name = "watch"
+
+    def __init__(self, pid: int = 0):
+        self.pid, self.shares, self.vx = pid, [], []
+
+    def after_chunk(self, ctx, steps):
+        self.shares.append(ctx.engine.near_walls_share())
+        if self.pid:
+            p = ctx.engine.particles(np.array([self.pid]))
+            self.vx.append(float(p.velocity[0, 0]))
+
+
+class Shoot(Hook):
+    """Before the first run: particle ``pid`` moves at ``speed`` along +x."""
+    name = "shoot"
+
+    def __init__(self, pid: int, speed: float):
+        self.pid, self.speed, self.done = pid, speed, False
+
+    def steps_wanted(self, ctx):
+        if not self.done:
+            self.done = True
+            ctx.engine.set_per_atom(np.array([self.pid]), velocity=np.array([[self.speed, 0.0, 0.0]]))
+        return None
+
+
+def _with_walls(cfg, near: bool):
+    return dataclasses.replace(cfg, numerics=dataclasses.replace(cfg.numerics, walls_near_only=near))
+
+
+def _pair(tmp_path, cfg, scene, hooks_for, tables=TABLES):
+    """The same scene with the walls near only and on every particle: the two run folders'
+    tables, and the near-only run's hooks."""
+    out = {}
+    for near in (True, False):
+        hooks = hooks_for()
+        d = placed_driver(_with_walls(cfg, near), tmp_path / str(near), *scene, engine="lammps",
+                          hooks=hooks)
+        d.run()
+        out[near] = ({t: read_table(tmp_path / str(near) / "results.h5", t) for t in tables}, hooks)
+    return out
+
+
+def _assert_same(out):
+    (a, _), (b, _) = out[True], out[False]
+    for table in a:
+        assert a[table].keys() == b[table].keys()
+        for k in a[table]:
+            if k == "wall_time":          # (seconds of this machine's clock)
+                continue
+            np.testing.assert_array_equal(a[table][k], b[table][k], err_msg=f"{table}/{k}")
+
+
+def test_breaking_with_the_walls_near_only_is_the_run_with_every_particle_bit_for_bit(tmp_path):
+    cfg = hex_config(expansion="static_solve", hold_ramp_steps=2000, hold_max_steps=50_000)
+    out = _pair(tmp_path, cfg, hex_layer(HEX_R), lambda: [Watch()])
+    _assert_same(out)
+    tables, (watch,) = out[True]
+    assert len(tables["events"]["step"]) >= 7               # the layer broke, fragments made
+    assert min(watch.shares) < 1.0                           # fragments were left out
+    assert out[False][1][0].shares == [1.0] * len(out[False][1][0].shares)
+
+
+def _layers_and_a_free_grain(r: float = 1e-3):
+    k = np.arange(3) - 1.0
+    x, y = np.meshgrid(2 * r * k, 2 * r * k)
+    layer = lambda z: np.column_stack([x.ravel(), y.ravel(), np.full(9, z)])  # noqa: E731
+    centres = np.concatenate([layer(r), [[0.0, 0.0, 3 * r]], layer(5 * r), [[2.6 * r, 0.0, 3 * r]]])
+    return centres, np.full(len(centres), r)
+
+
+def test_a_particle_that_flies_into_the_side_wall_from_outside_the_group_bounces_off_it(tmp_path):
+    cfg = config(specimen={"cylinder_diameter_mm": 10.0, "particle_diameter_min_mm": 2.0,
+                           "particle_diameter_max_mm": 2.0},
+                 compression={"plate_speed_m_s": 0.01, "displacement_mm": 0.05,
+                              "snapshot_interval_mm": 0.025},
+                 # the shot grain's 5.5 uJ are not the plates' work: the blow-up guard would stop it
+                 numerics={"kinetic_energy_limit": 1e3})
+    centres, radii = _layers_and_a_free_grain()
+    pid = len(centres)                 # the free grain, 1.4 mm from the side wall (radius 5 mm)
+    out = _pair(tmp_path, cfg, (centres, radii), lambda: [Shoot(pid, 1.0), Watch(pid)],
+                tables=("compression",))
+    _assert_same(out)
+    watch = out[True][1][1]
+    assert watch.vx == out[False][1][1].vx
+    assert min(watch.shares) < 1.0
+    assert watch.vx[0] > 0.9                                 # on its way out ...
+    assert watch.vx[-1] < -0.2                               # ... and back from the wall
