@@ -99,6 +99,10 @@ def variants_for(base: dict) -> dict:
         v["hold_step_double"] = {"breakage": {"hold_timestep_factor": 2.0}}
         v["hold_step_half"] = {"breakage": {"hold_timestep_factor": 0.5}}
         v["hold_step_quarter"] = {"breakage": {"hold_timestep_factor": 0.25}}
+        # the step apart from the ramp's duration: at a quarter of the step with four times
+        # the ramp's steps, the ramp lasts as long as the default's
+        v["hold_step_quarter_ramp_x4"] = {"breakage": {"hold_timestep_factor": 0.25,
+                                                       "hold_ramp_steps": "x4"}}
         v["hold_step_x1.5"] = {"breakage": {"hold_timestep_factor": 1.5}}
         v["hold_step_double_ramp_half"] = {"breakage": {"hold_timestep_factor": 2.0,
                                                         "hold_ramp_steps": "x0.5"}}

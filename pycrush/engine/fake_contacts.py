@@ -211,6 +211,9 @@ class FakeContacts:
         """Not applied: this engine's walls look at every particle (the same forces)."""
         return False
 
+    def near_walls_share(self) -> float:
+        return 1.0
+
     def define_walls(self, codes: Mapping[str, int]) -> None:
         missing = [w for w in codes if w not in self._wall_geometry]
         if missing:

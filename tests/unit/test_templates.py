@@ -40,7 +40,11 @@ def test_shipped_templates_render_for_every_protocol(root, config):
     assert "system" in rendered and "reload" in rendered
     for r in rendered.values():
         assert "${" not in r.text
-    assert "fix             wall_side all wall/gran/region" in rendered["system"]
+    for purpose in ("system", "reload"):
+        text = rendered[purpose].text
+        # the wall fixes act on group pc_walls, defined (every particle) before them
+        assert "fix             wall_side pc_walls wall/gran/region" in text
+        assert text.index("group           pc_walls union all") < text.index("fix             wall_side")
 
 
 def test_every_registered_protocol_renders_with_defaults(root):
