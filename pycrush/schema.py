@@ -321,7 +321,8 @@ class BreakageSection:
                                               "the lightest original grain get the mass that makes "
                                               "them stable at its step (true masses come back after)")
     # 1 by default: at 0.5 the events, p_y and the curve are the same and B_r is 4.3 ± 1.5 %
-    # higher (45 fragments, 32 seeds a side), at 37 % more held steps. A longer step stays stable (the stiffness bound below raises the masses it
+    # higher (45 fragments, 32 seeds a side), at 37 % more held steps: the ramp's halved time
+    # (hold_ramp_steps count steps), since 0.25 with a 4x ramp moves nothing resolved. A longer step stays stable (the stiffness bound below raises the masses it
     # would make unstable) but is not the same physics: each hold ends in a static state
     # with less of the specimen's stress (median 0.884 of it kept at 2x against 0.953),
     # B_r -14 % at 1.5x and -38 % at 2x (docs/convergence-static_solve.md)
