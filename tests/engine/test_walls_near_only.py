@@ -20,6 +20,7 @@ two runs of the same thing.
 import dataclasses
 
 import numpy as np
+import pytest
 
 from pycrush.io.store import read_table
 from pycrush.run.hooks import Hook
@@ -84,13 +85,20 @@ def _assert_same(out):
             np.testing.assert_array_equal(a[table][k], b[table][k], err_msg=f"{table}/{k}")
 
 
-def test_breaking_with_the_walls_near_only_is_the_run_with_every_particle_bit_for_bit(tmp_path):
-    cfg = hex_config(expansion="static_solve", hold_ramp_steps=2000, hold_max_steps=50_000)
+@pytest.mark.parametrize("region", [0.0, 1.0])
+def test_breaking_with_the_walls_near_only_is_the_run_with_every_particle_bit_for_bit(tmp_path, region):
+    """Whole-specimen holds, and holds that move only a region (1 parent radius beyond each
+    breaking parent: frozen particles near a wall stay in the group, as they are now)."""
+    cfg = hex_config(expansion="static_solve", hold_ramp_steps=2000, hold_max_steps=50_000,
+                     hold_region_radii=region)
     out = _pair(tmp_path, cfg, hex_layer(HEX_R), lambda: [Watch()])
     _assert_same(out)
     tables, (watch,) = out[True]
     assert len(tables["events"]["step"]) >= 7               # the layer broke, fragments made
     assert min(watch.shares) < 1.0                           # fragments were left out
+    if region:                                               # holds froze part of the layer
+        holds = tables["checks"]["hold_steps"] > 0
+        assert (tables["checks"]["hold_moving"][holds] > 0).any()
     assert out[False][1][0].shares == [1.0] * len(out[False][1][0].shares)
 
 
