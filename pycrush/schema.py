@@ -182,8 +182,9 @@ class NumericsSection:
                                             "could touch their wall before they are looked at "
                                             "again (a group renewed at every neighbour build by "
                                             "a pycrush plugin built once with g++; every particle "
-                                            "where that fails): the same forces to the bit, the "
-                                            "walls a third of a paper-scale step before")
+                                            "where that fails): the same forces to the bit, "
+                                            "1.03x (whole-specimen steps) to 1.08x (region "
+                                            "holds) at 33,000 particles")
     thermo_every: int = _spec(1000, lo=1)
     contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
                              doc="hertz/material: pair granular, Tsuji damping (faithful); "
