@@ -63,13 +63,14 @@ class LammpsWalls:
         their wall before they are looked at again (group pc_walls, renewed by the pycrush
         plugin ``fix near/walls`` at every run's start, after every neighbour build and
         whenever a wall can have travelled a quarter of ``margin``), instead of every
-        particle at every step: the same forces and contact histories to the bit, at a
-        fraction of the walls' cost (docs/lammps-pitfalls.md). ``margin`` [m] must cover
-        what a particle moves between neighbour builds (half the skin) and what a growing
-        radius gains in one run (pycrush: at most a quarter of the skin): the skin.
-        ``speed`` [m/s]: the fastest a wall is expected to move (a faster one, set later,
-        renews the group more often). Returns False, with one warning, where the plugin
-        cannot be built (every particle stays in pc_walls)."""
+        particle at every step: the same forces and contact histories to the bit, without
+        the far particles' cost (1.03-1.08x at 33,000 particles: docs/lammps-pitfalls.md
+        22). ``margin`` [m] must exceed what a particle moves between neighbour builds (half
+        the skin), what a growing radius gains in one run (pycrush: at most a quarter of the
+        skin) and the quarter of it a wall may travel between renewals: pycrush passes 1.25
+        skins. ``speed`` [m/s]: the fastest a wall is expected to move (a faster one, set
+        later, renews the group more often). Returns False, with one warning, where the
+        plugin cannot be built (every particle stays in pc_walls)."""
         try:
             self.load_plugin(NEAR_WALLS)
         except EngineError as exc:

@@ -4,8 +4,9 @@
 // touching one of the REGIONs (centre inside the region and within radius + MARGIN of its
 // surface), or whose centre has left one of them. Meant for the wall fixes
 // (wall/gran/region on group TARGET): a wall fix runs its region's match and surface for
-// every atom of its group at every step, and at paper scale the three walls of the
-// oedometer cost a third of a step although a tenth of the particles are near a wall.
+// every atom of its group at every step. (At paper scale the three walls of the oedometer
+// are about a third of a step, but most of that is the particles that touch them: leaving
+// out the far ones gained 1.03-1.08x at 33,000 particles.)
 //
 // Why the wall forces stay exactly what they were with the walls on every atom: the group
 // is renewed at the start of every run, after every neighbour build, and whenever INTERVAL
