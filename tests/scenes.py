@@ -205,7 +205,7 @@ create_box 1 box
 fix pc_state all property/atom i_generation i_parent d_strength i_growing ghost yes
 pair_style granular
 pair_coeff * * hertz/material 7.8e9 0.5 0.3 tangential mindlin NULL 1.0 0.5 damping tsuji
-fix nve all nve/sphere
+fix pc_nve all nve/sphere
 timestep 1e-7
 thermo_modify lost error
 """

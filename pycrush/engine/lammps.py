@@ -209,9 +209,12 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
         the caller describes there itself)."""
         if record:
             self._input.write(cmd)
+        if cmd.split()[:2] == ["fix", "pc_nve"] and not self.freeze._own:
+            self.freeze.integrator = cmd    # (a region hold gives it again on its group)
         self._version += 1              # cached reads are stale from here (lammps_read)
         try:
             self.lmp.command(cmd)
+            self.freeze.walls.after_command(cmd)
         except Exception as exc:  # noqa: BLE001 - LAMMPS raises a bare Exception
             msg = one_line_error(exc)
             if self._quiet:            # the error belongs in the log even between snapshots
@@ -297,6 +300,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
             # ended at a run's end and crashed LAMMPS)
             self.ramp.after_run()
         self.run_seconds += time.perf_counter() - t0
+        self.freeze.walls.after_run()     # (a region hold's first run: its frozen walls)
         self.run_calls += 1
         ran = int(round(self.lmp.get_thermo("step") - first))
         self.atom_steps += self.natoms * ran

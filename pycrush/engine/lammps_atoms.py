@@ -78,5 +78,6 @@ class LammpsAtoms:
             self.command(f"group pc_delete id {' '.join(map(str, ids[k:k + 500]))}")
         self.command("delete_atoms group pc_delete compress no")
         self.command("group pc_delete delete")
+        self.freeze.walls.forget(ids)     # (a frozen parent's kept wall contacts go with it)
         self._dirty = self._topology_changed = self._rebalance_due = True
 

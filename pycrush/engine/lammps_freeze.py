@@ -8,7 +8,8 @@ pairs but erases their tangential history. So, while :meth:`LammpsFreeze.freeze_
 holds:
 
 - every particle outside the given ids is frozen: velocity and spin set to zero and kept
-  there (``fix freeze`` zeroes its force and torque after the walls have added theirs);
+  there (``fix freeze`` zeroes its force and torque after the walls have added theirs), and
+  the integrator (the input's ``fix pc_nve``) is given again on the moving ones only;
 - the pycrush plugin ``fix skip/frozen/pairs`` (pycrush/engine/plugins) hands the pair style
   only the neighbour-list rows that involve a moving particle. A pair of two frozen
   particles is then either skipped, its history untouched, or (in the row of a frozen
@@ -20,6 +21,21 @@ The frozen particles' contact forces are still what LAMMPS reports for them (``c
 pair/local`` evaluates every pair), so a breakage check during the hold judges them too.
 What the caller decides is what to move and what the frozen particles' velocities are
 afterwards (pycrush/breakage/hold.py keeps and restores them).
+
+The walls, too, are the frozen particles' cost (at 33,000 particles the fixes, the three
+wall fixes above all, were 72 % of a region hold's step: docs/lammps-pitfalls.md 23). With
+``[numerics].walls_near_only`` and every wall at rest, the wall fixes act on the moving
+particles near a wall only (group pc_walls_off, which the plugin ``fix near/walls`` leaves
+out of pc_walls, holds the frozen ones).
+A frozen particle at rest against a wall at rest has the same wall force at every step of
+the hold (its overlap, its tangential history and a zero relative velocity do not change),
+so :class:`FrozenWalls` reads the frozen particles' wall contacts once, after the first run
+of the freeze (whose every step had them at rest), keeps the walls to the moving particles
+from the next run on, and the engine's wall reads add them (contact rows, wall forces, the
+largest contact force) until the first run after the hold. Left out of the wall fixes,
+their wall contact histories are not touched, which is what a computation with zero
+relative motion leaves them; when the hold ends the wall fixes act on them again. The same
+run to the bit as with the walls on every particle (tests/engine/test_walls_near_only.py).
 """
 from __future__ import annotations
 
@@ -33,10 +49,26 @@ SKIP_STYLE = "skip/frozen/pairs"
 
 
 class Freeze:
+    integrate_moving_only = True     # (tests switch it off to compare)
+
     def __init__(self, engine):
         self.e = engine
         self.active = False
         self.moving = np.zeros(0, np.int64)
+        self.walls = FrozenWalls(engine)
+        self.integrator: str | None = None   # the input's own "fix pc_nve ..." line
+        self._own = False                    # (issuing our own version of it)
+
+    def _integrate(self, line: str | None) -> None:
+        """(Re)define the integrator fix pc_nve by ``line``: LAMMPS replaces a fix given
+        again with its ID and style in place (its position among the fixes kept)."""
+        if line is None:
+            return
+        self._own = True
+        try:
+            self.e.command(line)
+        finally:
+            self._own = False
 
     def set(self, ids) -> None:
         self.clear()
@@ -54,12 +86,22 @@ class Freeze:
                     "fix pc_freeze pc_frozen freeze",
                     f"fix pc_skip pc_move {SKIP_STYLE}"):
             e.command(cmd)
+        if self.integrate_moving_only and self.integrator is not None:
+            # a frozen particle has zero velocity, spin, force and torque: integrating it
+            # changes nothing, to the bit, at an O(N) cost every step (0.45 ms a step at
+            # 33,000 particles, 40 % of a region hold's step: docs/lammps-pitfalls.md 22)
+            words = self.integrator.split()
+            self._integrate(" ".join(words[:2] + ["pc_move"] + words[3:]))
         self.active, self.moving = True, ids
+        self.walls.take(ids)
         e.mark_dirty()       # the plugin takes its rows from the next neighbour build
 
     def clear(self) -> None:
         if not self.active:
             return
+        self.walls.release()
+        if self.integrate_moving_only:
+            self._integrate(self.integrator)
         for cmd in ("unfix pc_skip", "unfix pc_freeze", "group pc_frozen delete",
                     "group pc_move delete"):
             self.e.command(cmd)
@@ -74,6 +116,130 @@ class Freeze:
         lm = self.e._lm
         return float(self.e.lmp.numpy.extract_fix("pc_skip", lm.LMP_STYLE_GLOBAL,
                                                   lm.LMP_TYPE_SCALAR))
+
+
+class FrozenWalls:
+    """The frozen particles' wall contacts during a freeze, read once at rest (see the
+    module docstring). ``rows[wall]``: (id, fx, fy, fz, px, py, pz) like the wall fix's own
+    contact rows, over every rank; ``sums[wall]``: their (fx, fy, fz, normal force) summed
+    as the engine's pc_wall_<wall> compute sums them; ``fn_max``: their largest normal
+    force."""
+
+    enabled = True              # (tests switch it off to compare with the walls on all)
+
+    def __init__(self, engine):
+        self.e = engine
+        self.pending: np.ndarray | None = None     # the moving ids of a freeze not yet read
+        self.rows: dict[str, np.ndarray] = {}
+        self.fn: dict[str, np.ndarray] = {}       # their normal forces
+        self.sums: dict[str, np.ndarray] = {}
+        self.fn_max = 0.0
+        self.live = False       # the wall fixes' arrays still hold the frozen rows too
+        self.released = False   # the walls act on them again from the next run on
+        self.captured = 0       # frozen wall contacts taken so far (tests, benchmarks)
+
+    @property
+    def taken(self) -> bool:
+        return bool(self.rows)
+
+    def take(self, moving: np.ndarray) -> None:
+        """After the freeze commands, with walls_near_only: the first run of the freeze keeps
+        the walls on every particle near one; after it (:meth:`after_run`) the frozen
+        particles' wall contacts are read and the walls kept to the moving ones."""
+        near = getattr(self.e, "_near_walls", None)
+        if self.enabled and near is not None and self.e._walls:
+            self.pending = np.asarray(moving, np.int64)
+
+    def after_run(self) -> None:
+        """After a run whose every step had the frozen particles at rest: their wall
+        contacts are those of every later step of the freeze, as long as no wall moves
+        (each run of a freeze starts with 'pre yes' anyway)."""
+        e, moving = self.e, self.pending
+        if moving is None:
+            return
+        self.pending = None
+        if any(e.wall_velocity(w) != 0.0 for w in e._walls):
+            return
+        p = e.particles()
+        for w in e._walls:
+            rows = e._gather(e._wall_contacts(w))
+            rows = rows[~np.isin(rows[:, 0].astype(np.int64), moving)]
+            arm = p.position[p.rows(rows[:, 0].astype(np.int64))] - rows[:, 4:7]
+            fn = np.einsum("ij,ij->i", rows[:, 1:4], arm) / \
+                np.sqrt(np.einsum("ij,ij->i", arm, arm) + 1e-300)      # as pc_fn_<wall>
+            self.rows[w], self.fn[w] = rows, fn
+            self.captured += len(rows)
+        self._totals()
+        self.live = True          # until the next force computation, with the walls kept
+        # out of the wall fixes' group now (not by redefining the plugin fix, which would
+        # need a setup: a 'pre yes' re-caps every sliding contact, which changes the run),
+        # and kept out by the plugin until release()
+        for cmd in ("group pc_walls_off union pc_frozen",
+                    "group pc_walls_kept subtract pc_walls pc_frozen", "group pc_walls clear",
+                    "group pc_walls union pc_walls_kept", "group pc_walls_kept delete"):
+            e.command(cmd)
+
+    def _totals(self) -> None:
+        self.sums = {w: np.append(r[:, 1:4].sum(axis=0), self.fn[w].sum())
+                     for w, r in self.rows.items()}
+        self.fn_max = max([float(f.max()) for f in self.fn.values() if len(f)] + [0.0])
+
+    def forget(self, ids) -> None:
+        """Particles ``ids`` were deleted (a frozen parent broke during the hold)."""
+        if not self.taken:
+            return
+        ids = np.asarray(ids, np.int64)
+        for w, r in self.rows.items():
+            keep = ~np.isin(r[:, 0].astype(np.int64), ids)
+            self.rows[w], self.fn[w] = r[keep], self.fn[w][keep]
+        self._totals()
+
+    def release(self) -> None:
+        """The wall fixes act on every particle near a wall again (their histories as they
+        were) from the next run on; called when the freeze ends or a wall is set moving.
+        Until that run the wall fixes' arrays still lack the frozen particles' contacts, so
+        the reads go on adding them (a read in between, e.g. the loading's mass scaling
+        right after a hold, would miss them)."""
+        self.pending = None
+        if not self.taken or self.released:
+            return
+        self.released = True
+        self.e.command("group pc_walls_off clear")
+        self.e.mark_dirty()           # (the plugin puts them back into pc_walls at setup)
+
+    def after_command(self, cmd: str) -> None:
+        if not cmd.startswith("run"):
+            return
+        if self.released:             # that force computation had every particle again
+            self.rows, self.fn, self.sums, self.fn_max = {}, {}, {}, 0.0
+            self.released = False
+        self.live = False             # (or it left the frozen rows out)
+
+    # ---------------------------------------------------------------- the engine's reads
+    def add_rows(self, name: str, rows: np.ndarray, local_ids: np.ndarray,
+                 local_index: np.ndarray) -> np.ndarray:
+        """This rank's wall contact rows ``rows`` (at the own-atom indices ``local_index``)
+        with the frozen ones this rank owns, in the order of the local atoms (as the wall
+        fix's own array would give them)."""
+        extra = self.rows.get(name)
+        if extra is None or not len(extra) or self.live:
+            return rows
+        frozen = extra[:, 0]
+        mine = np.nonzero(np.isin(local_ids, frozen))[0]
+        if not len(mine):
+            return rows
+        order = np.argsort(frozen, kind="stable")
+        at = order[np.searchsorted(frozen[order], local_ids[mine])]
+        index = np.concatenate([local_index, mine])
+        return np.concatenate([rows, extra[at]])[np.argsort(index, kind="stable")]
+
+    def add_sums(self, name: str, values: np.ndarray) -> np.ndarray:
+        """The pc_wall_<name> compute's (fx, fy, fz, fn) with the frozen particles' part."""
+        s = self.sums.get(name)
+        return values if s is None or self.live else values + s
+
+    def add_max(self, fn_max: float) -> float:
+        return fn_max if self.live or not self.taken else max(fn_max, self.fn_max)
 
 
 class LammpsFreeze:

@@ -143,7 +143,8 @@ class LammpsReading:
             return float(force.max()) if len(force) else 0.0
         f = self._global("pc_fmax_pair") if self.natoms else 0.0
         if self._walls:
-            f = max(f, float(np.max(self._global("pc_fmax_wall", vector=True))))
+            f = max(f, self.freeze.walls.add_max(float(np.max(self._global("pc_fmax_wall",
+                                                                           vector=True)))))
         return float(f)
 
     def forces(self, ids: np.ndarray) -> np.ndarray:
@@ -214,9 +215,11 @@ class LammpsReading:
         if arr is None or n == 0:
             return np.zeros((0, 7))
         arr = np.array(arr[:n], copy=True)
-        touching = arr[:, 0] > 0
+        touching = np.nonzero(arr[:, 0] > 0)[0]
         ids = self._atom("id", n, dtype=np.float64)
-        return np.column_stack([ids[touching], arr[touching, 1:7]])
+        rows = np.column_stack([ids[touching], arr[touching, 1:7]])
+        # (during a region hold: the frozen particles' contacts, taken at its start)
+        return self.freeze.walls.add_rows(name, rows, ids, touching)
 
     def _contact_table(self, positions: ParticleState, pairs, walls) -> ContactTable:
         """Contacts from raw pair rows and wall rows; ``positions`` knows every id's centre

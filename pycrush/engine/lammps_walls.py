@@ -27,11 +27,16 @@ class LammpsWalls:
         self._near_walls = None        # (a new input: no near/walls fix in it yet)
         self._define_measurements()
 
+    def _wall_sums(self, name: str) -> np.ndarray:
+        """(fx, fy, fz, normal force) summed over the contacts with wall ``name`` (a frozen
+        particle's too: lammps_freeze.FrozenWalls)."""
+        return self.freeze.walls.add_sums(name, self._global(f"pc_wall_{name}", vector=True))
+
     def wall_force(self, name: str) -> np.ndarray:
-        return self._global(f"pc_wall_{name}", vector=True)[:3]
+        return self._wall_sums(name)[:3]
 
     def wall_normal_force(self, name: str) -> float:
-        return float(self._global(f"pc_wall_{name}", vector=True)[3])
+        return float(self._wall_sums(name)[3])
 
     def _variable(self, name: str) -> float:
         return float(self.lmp.extract_variable(name))
@@ -53,6 +58,8 @@ class LammpsWalls:
         self._set_variable(f"{name}_x0", x)
         self._set_variable(f"{name}_t0", t)
         self._set_variable(f"{name}_v", velocity)
+        if velocity != 0.0:      # frozen particles' wall forces are constant only at rest
+            self.freeze.walls.release()
         near = getattr(self, "_near_walls", None)
         if near is not None and abs(velocity) > near[1]:
             self._define_near_walls(near[0], 2.0 * abs(velocity))  # (renewed more often)
@@ -81,11 +88,16 @@ class LammpsWalls:
         return True
 
     def _define_near_walls(self, margin: float, speed: float) -> None:
+        """(Re)define the plugin fix: pc_walls = the particles near a wall, less those in
+        group pc_walls_off (the frozen particles of a region hold whose wall contacts are
+        kept: lammps_freeze.FrozenWalls; empty otherwise)."""
         if getattr(self, "_near_walls", None) is not None:
             self.command("unfix pc_near_walls")
+        if not self.lmp.has_id("group", "pc_walls_off"):
+            self.command("group pc_walls_off empty")
         interval = 0.25 * margin / speed       # [s] for a wall to travel a quarter of margin
         self.command(f"fix pc_near_walls all {NEAR_WALLS} pc_walls {margin!r} {interval!r} "
-                     f"{' '.join(self._walls)}")
+                     f"{' '.join(self._walls)} exclude pc_walls_off")
         self._near_walls = (margin, speed)
         self.mark_dirty()
 

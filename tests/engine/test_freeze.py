@@ -1,6 +1,7 @@
 """A hold that moves only a neighbourhood, on LAMMPS: ``freeze_except`` with the pycrush plugin
-that skips the pairs of two frozen particles gives, bit for bit, the trajectory of the same
-freeze with every pair computed (the reference is built here from plain LAMMPS commands),
+that skips the pairs of two frozen particles, and the integrator on the moving particles
+only, gives, bit for bit, the trajectory of the same freeze with every pair computed and
+every particle integrated (the reference is built here from plain LAMMPS commands),
 during the freeze and after it: a skipped pair's tangential history is exactly what the
 full computation leaves. The scene: 125 spheres on a cubic lattice, 1 % overlap with their
 neighbours and plane walls, kicked by seeded random velocities so that the frictional
@@ -38,9 +39,12 @@ def _run(freeze: str, comm=None):
         # under the moving one, so both kinds of row are tested
         moving = ids[np.isin(np.round(pos[:, 2] / SPACING), [-1.0, 0.0])]
         before = _state(e)
-        kept = None
+        kept, given = None, []
         if freeze == "plugin":
+            command = e.command
+            e.command = lambda cmd, *a, **k: (given.append(cmd), command(cmd, *a, **k))[1]
             e.freeze_except(moving)
+            e.command = command
         elif freeze == "reference":          # the same freeze, every pair computed
             frozen = np.setdiff1d(ids, moving)
             e.command("group ref_frozen id " + " ".join(map(str, frozen)))
@@ -60,7 +64,7 @@ def _run(freeze: str, comm=None):
             e.mark_dirty()
         e.run(300)
         return dict(moving=moving, ids=ids, before=before, during=during, after=_state(e),
-                    kept=kept)
+                    kept=kept, given=given)
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +81,8 @@ def test_frozen_particles_do_not_move_and_the_moving_ones_do(runs):
     assert np.all(np.linalg.norm(x1[~frozen] - x0[~frozen], axis=1) > 0)
     # the rows of the two moving layers and of the frozen one below them are computed
     assert 0.2 < r["kept"] < 0.8
+    # and the integrator was given again on the moving particles only (SETUP's fix pc_nve)
+    assert "fix pc_nve pc_move nve/sphere" in r["given"]
 
 
 def test_skipping_frozen_pairs_changes_nothing_bit_for_bit(runs):

@@ -6,7 +6,11 @@ the group the wall fixes act on (its wall force and contact history would be mis
 
 - the hexagonal layer of seven 3 mm grains crushed with 4-fragment breakage and static-solve
   holds: particles are created (fragments of a parent touching both plates, some of them in
-  its middle, more than the margin from any wall) and grow inside LAMMPS within runs;
+  its middle, more than the margin from any wall) and grow inside LAMMPS within runs. With
+  holds that move a region, the frozen particles' wall contacts are also left out of the
+  wall fixes after the first run of each freeze and kept by pycrush instead
+  (lammps_freeze.FrozenWalls): every read of them during and right after the hold (breakage
+  checks, the loading's mass scaling, plate stresses) must give what the walls computed;
 - two square layers of nine 2 mm grains on the plates, one grain between their centres, and
   one free grain between the layers, 2 mm from each plate and 1.4 mm from the side wall
   (out of the group: the margin is 1.25 skins, 0.25 mm), shot at 1 m/s towards the side
@@ -39,6 +43,7 @@ class Watch(Hook):
 
     def after_chunk(self, ctx, steps):
         self.shares.append(ctx.engine.near_walls_share())
+        self.frozen_wall_contacts = ctx.engine.freeze.walls.captured
         if self.pid:
             p = ctx.engine.particles(np.array([self.pid]))
             self.vx.append(float(p.velocity[0, 0]))
@@ -99,6 +104,10 @@ def test_breaking_with_the_walls_near_only_is_the_run_with_every_particle_bit_fo
     if region:                                               # holds froze part of the layer
         holds = tables["checks"]["hold_steps"] > 0
         assert (tables["checks"]["hold_moving"][holds] > 0).any()
+        # and frozen particles touched walls: their wall contacts were kept, not computed
+        assert watch.frozen_wall_contacts > 50
+    else:
+        assert watch.frozen_wall_contacts == 0
     assert out[False][1][0].shares == [1.0] * len(out[False][1][0].shares)
 
 

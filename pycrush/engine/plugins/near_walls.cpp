@@ -1,8 +1,10 @@
-// fix ID GROUP near/walls TARGET MARGIN INTERVAL REGION [REGION ...]
+// fix ID GROUP near/walls TARGET MARGIN INTERVAL REGION [REGION ...] [exclude GROUP2]
 //
 // Keeps the static group TARGET equal to the atoms of GROUP that are within MARGIN of
 // touching one of the REGIONs (centre inside the region and within radius + MARGIN of its
-// surface), or whose centre has left one of them. Meant for the wall fixes
+// surface), or whose centre has left one of them, and are not in GROUP2 (pycrush: the
+// frozen particles of a region hold against walls at rest, whose wall forces it keeps
+// itself; GROUP2's members may change between runs, TARGET follows at its next renewal). Meant for the wall fixes
 // (wall/gran/region on group TARGET): a wall fix runs its region's match and surface for
 // every atom of its group at every step. (At paper scale the three walls of the oedometer
 // are about a third of a step, but most of that is the particles that touch them: leaving
@@ -28,6 +30,7 @@
 
 #include <mpi.h>
 
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -61,7 +64,15 @@ class FixNearWalls : public Fix {
     interval = utils::numeric(FLERR, arg[5], false, lmp);
     if (margin <= 0.0 || interval <= 0.0)
       error->all(FLERR, "fix near/walls: MARGIN and INTERVAL must be positive");
-    for (int i = 6; i < narg; i++) names.emplace_back(arg[i]);
+    for (int i = 6; i < narg; i++) {
+      if (strcmp(arg[i], "exclude") == 0) {
+        if (i + 2 != narg) error->all(FLERR, "fix near/walls: exclude GROUP must come last");
+        exclude_name = arg[i + 1];
+        break;
+      }
+      names.emplace_back(arg[i]);
+    }
+    if (names.empty()) error->all(FLERR, "fix near/walls: no REGION");
     scalar_flag = 1;
     extscalar = 0;
     global_freq = 1;
@@ -71,6 +82,12 @@ class FixNearWalls : public Fix {
 
   void init() override
   {
+    excludebit = 0;
+    if (!exclude_name.empty()) {
+      int g = group->find(exclude_name);
+      if (g < 0) error->all(FLERR, "fix near/walls: no group {}", exclude_name);
+      excludebit = group->bitmask[g];
+    }
     regions.clear();
     for (const auto &name : names) {
       Region *r = domain->get_region_by_id(name);
@@ -95,6 +112,8 @@ class FixNearWalls : public Fix {
 
  private:
   std::vector<std::string> names;
+  std::string exclude_name;
+  int excludebit = 0;
   std::vector<Region *> regions;
   int target = -1;
   double margin = 0.0, interval = 0.0, last = -1e300;
@@ -117,7 +136,7 @@ class FixNearWalls : public Fix {
     nkept = 0;
     for (int i = 0; i < nlocal; i++) {
       bool near = false;
-      if (mask[i] & groupbit) {
+      if ((mask[i] & groupbit) && !(mask[i] & excludebit)) {
         for (Region *r : regions) {
           if (!r->match(x[i][0], x[i][1], x[i][2]) ||
               r->surface(x[i][0], x[i][1], x[i][2], radius[i] + margin) > 0) {
