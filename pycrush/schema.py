@@ -182,9 +182,12 @@ class NumericsSection:
                                             "could touch their wall before they are looked at "
                                             "again (a group renewed at every neighbour build by "
                                             "a pycrush plugin built once with g++; every particle "
-                                            "where that fails): the same forces to the bit, "
-                                            "1.03x (whole-specimen steps) to 1.08x (region "
-                                            "holds) at 33,000 particles")
+                                            "where that fails), and in holds that move a "
+                                            "region not the frozen particles, whose wall "
+                                            "contacts are kept from the hold's first run: the "
+                                            "same forces to the bit, 1.03x (whole-specimen "
+                                            "steps) and 1.17x (region holds, with the frozen "
+                                            "ones kept) at 33,000 particles")
     thermo_every: int = _spec(1000, lo=1)
     contact_law: str = _spec("hertz/material", choices=("hertz/material", "hertz/history"),
                              doc="hertz/material: pair granular, Tsuji damping (faithful); "
@@ -312,7 +315,8 @@ class BreakageSection:
                                      doc="static_solve: 0, the whole specimen moves during a hold; "
                                          "> 0, only particles within this many parent radii of a "
                                          "breaking parent's surface move, every other one is frozen "
-                                         "at rest and its contacts with frozen ones are not computed "
+                                         "at rest, not integrated, and its contacts with frozen ones "
+                                         "(with walls_near_only its wall contacts too) are not computed "
                                          "(a LAMMPS plugin pycrush compiles at first use with g++; without "
                                          "a compiler, a warning and the whole specimen moves); "
                                          "the frozen ones get their velocities back after the hold")
