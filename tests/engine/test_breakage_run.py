@@ -155,12 +155,15 @@ def test_the_time_step_follows_the_smallest_fragment(tmp_path):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("expansion", ["concurrent", "static_solve"])
-def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion):
+@pytest.mark.parametrize("expansion,region", [("concurrent", 0.0), ("static_solve", 0.0),
+                                              ("static_solve", 1.0)])
+def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion, region):
     """The hexagonal layer on 2 MPI ranks with verify_decisions: at every check the ranks'
     distributed decision is compared with the assessment of the gathered contacts (what one
     rank decides); a difference stops the run (DecisionMismatch). With the static solve the
-    ramps, the halt rule and the hold masses run on both ranks too."""
+    ramps, the halt rule and the hold masses run on both ranks too, and with holds that
+    move a region (1 parent radius) the freeze, its integrator and its kept wall contacts
+    (each rank adds those of the particles it owns) across rebalances."""
     import os
     import subprocess
     import sys
@@ -171,7 +174,8 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion):
             str(Path(__file__).parent.parent), str(Path(__file__).parent)) +
         "from scenes import HEX_R as R, hex_config, hex_layer, placed_driver\n"
         "from pycrush.engine.lammps import mpi_world\n"
-        f"cfg = hex_config(verify_decisions=True, expansion={expansion!r})\n"
+        f"cfg = hex_config(verify_decisions=True, expansion={expansion!r}, "
+        f"hold_region_radii={region!r})\n"
         "d = placed_driver(cfg, sys.argv[1], *hex_layer(R), engine='lammps')\n"
         "d.comm = mpi_world(); d.rank = d.comm.Get_rank()\n"
         # threshold 1: the sub-domains are re-cut after every change of atoms that leaves
@@ -198,3 +202,4 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion):
         ch = read_table(h5, "checks")
         holds = ch["hold_steps"] > 0
         assert holds.any() and np.all(ch["hold_end"][holds] == 1)
+        assert (ch["hold_moving"][holds] > 0).any() == (region > 0)
