@@ -49,8 +49,6 @@ SKIP_STYLE = "skip/frozen/pairs"
 
 
 class Freeze:
-    integrate_moving_only = True     # (tests switch it off to compare)
-
     def __init__(self, engine):
         self.e = engine
         self.active = False
@@ -86,7 +84,7 @@ class Freeze:
                     "fix pc_freeze pc_frozen freeze",
                     f"fix pc_skip pc_move {SKIP_STYLE}"):
             e.command(cmd)
-        if self.integrate_moving_only and self.integrator is not None:
+        if self.integrator is not None:
             # a frozen particle has zero velocity, spin, force and torque: integrating it
             # changes nothing, to the bit, at an O(N) cost every step (0.45 ms a step at
             # 33,000 particles, 40 % of a region hold's step: docs/lammps-pitfalls.md 22)
@@ -100,8 +98,7 @@ class Freeze:
         if not self.active:
             return
         self.walls.release()
-        if self.integrate_moving_only:
-            self._integrate(self.integrator)
+        self._integrate(self.integrator)
         for cmd in ("unfix pc_skip", "unfix pc_freeze", "group pc_frozen delete",
                     "group pc_move delete"):
             self.e.command(cmd)
@@ -125,8 +122,6 @@ class FrozenWalls:
     as the engine's pc_wall_<wall> compute sums them; ``fn_max``: their largest normal
     force."""
 
-    enabled = True              # (tests switch it off to compare with the walls on all)
-
     def __init__(self, engine):
         self.e = engine
         self.pending: np.ndarray | None = None     # the moving ids of a freeze not yet read
@@ -147,7 +142,7 @@ class FrozenWalls:
         the walls on every particle near one; after it (:meth:`after_run`) the frozen
         particles' wall contacts are read and the walls kept to the moving ones."""
         near = getattr(self.e, "_near_walls", None)
-        if self.enabled and near is not None and self.e._walls:
+        if near is not None and self.e._walls:
             self.pending = np.asarray(moving, np.int64)
 
     def after_run(self) -> None:
