@@ -23,7 +23,7 @@ What the caller decides is what to move and what the frozen particles' velocitie
 afterwards (pycrush/breakage/hold.py keeps and restores them).
 
 The walls, too, are the frozen particles' cost (at 33,000 particles the fixes, the three
-wall fixes above all, were 72 % of a region hold's step: docs/lammps-pitfalls.md 23). With
+wall fixes above all, were 72 % of a region hold's step: docs/lammps-pitfalls.md 22). With
 ``[numerics].walls_near_only`` and every wall at rest, the wall fixes act on the moving
 particles near a wall only (group pc_walls_off, which the plugin ``fix near/walls`` leaves
 out of pc_walls, holds the frozen ones).
@@ -87,7 +87,7 @@ class Freeze:
         if self.integrator is not None:
             # a frozen particle has zero velocity, spin, force and torque: integrating it
             # changes nothing, to the bit, at an O(N) cost every step (0.45 ms a step at
-            # 33,000 particles, 40 % of a region hold's step: docs/lammps-pitfalls.md 22)
+            # 33,000 particles, 40 % of a region step's fix work: docs/lammps-pitfalls.md 22)
             words = self.integrator.split()
             self._integrate(" ".join(words[:2] + ["pc_move"] + words[3:]))
         self.active, self.moving = True, ids
