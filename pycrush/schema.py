@@ -166,6 +166,15 @@ class NumericsSection:
                                     "candidate pairs once small fragments are many); auto: bin, "
                                     "and multi from the first checkpoint reload at which the "
                                     "specimen holds more than neighbor_multi_above particles")
+    region_hold_skin_factor: float = _spec(1.0, lo=1.0, hi=10.0,
+                                           doc="with [breakage].hold_region_radii > 0: the neighbour "
+                                               "skin while a hold moves a region, in skins of the "
+                                               "loading (neighbor_skin_fraction); LAMMPS rebuilds "
+                                               "every particle's lists when one has moved half the "
+                                               "skin, and the pairs a larger skin adds are computed "
+                                               "for the moving particles only. What a radius grows "
+                                               "in one run stays bound by the loading's skin "
+                                               "([breakage].hold_growth_per_run)")
     neighbor_multi_above: int = _spec(15000, lo=1,
                                       doc="neighbor_style = auto: the particle count above which "
                                           "a reload switches to multi (multi 0.94-1.08x below "

@@ -199,6 +199,11 @@ class StaticHold:
         # in a limit cycle had 1.6.
         self.omega_dt = self.b.hold_stable_omega_dt
         self.moving = np.zeros(0, np.int64)     # hold_region_radii > 0: who moves in this hold
+        # and the neighbour skin while it moves (None: the loading's), [numerics].region_hold_
+        # skin_factor; what a radius grows in a run stays bound by the loading's (_chunk)
+        n = hook.cfg.numerics
+        self.region_skin = n.region_hold_skin_factor * n.neighbor_skin_fraction * \
+            hook.cfg.specimen.d_min if n.region_hold_skin_factor != 1.0 else None
         self._paused = None                     # (ids, velocity, omega) frozen at its start
 
     # ------------------------------------------------------------------ masses
@@ -395,7 +400,7 @@ class StaticHold:
             frozen = ~np.isin(p.id, moving)
             self._paused = (p.id[frozen], p.velocity[frozen].copy(), p.omega[frozen].copy())
         self.moving = moving
-        engine.freeze_except(moving)
+        engine.freeze_except(moving, skin=self.region_skin)
 
     def _thaw(self, ctx: StageContext) -> int:
         """After the hold (masses restored): everything moves again, and the particles that

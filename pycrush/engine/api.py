@@ -94,11 +94,12 @@ class Engine(Protocol):
     def can_freeze(self) -> bool:
         """Whether :meth:`freeze_except` is available here (LAMMPS: its plugin builds; where
         it does not, a warning says so once and the caller moves everything)."""
-    def freeze_except(self, ids: np.ndarray) -> None:
+    def freeze_except(self, ids: np.ndarray, skin: float | None = None) -> None:
         """From the next run on, only particles ``ids`` move: every other one is set at rest
         now (velocity and spin 0) and kept there, and the engine may skip the contacts
         between two of them (they cannot change); their contact forces are still reported.
-        Called again, it replaces the moving set."""
+        ``skin`` [m]: a neighbour skin for the freeze (None: the input's), back at
+        :meth:`unfreeze`. Called again, it replaces the moving set."""
     def unfreeze(self) -> None:
         """Every particle moves again (the frozen ones from rest)."""
     def frozen_pairs_kept(self) -> float:

@@ -72,7 +72,8 @@ class FakeSolve:
     def can_freeze(self) -> bool:
         return True
 
-    def freeze_except(self, ids) -> None:
+    def freeze_except(self, ids, skin: float | None = None) -> None:
+        # (no neighbour lists here: every pair is looked at, so a skin changes nothing)
         self._moving = np.unique(np.asarray(ids, np.int64))
         frozen = ~np.isin(self.a.id, self._moving)
         self.a.velocity[frozen] = 0.0

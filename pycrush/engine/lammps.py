@@ -209,8 +209,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
         the caller describes there itself)."""
         if record:
             self._input.write(cmd)
-        if cmd.split()[:2] == ["fix", "pc_nve"] and not self.freeze._own:
-            self.freeze.integrator = cmd    # (a region hold gives it again on its group)
+        self.freeze.note(cmd)           # (a region hold gives some lines again)
         self._version += 1              # cached reads are stale from here (lammps_read)
         try:
             self.lmp.command(cmd)

@@ -55,21 +55,63 @@ class Freeze:
         self.moving = np.zeros(0, np.int64)
         self.walls = FrozenWalls(engine)
         self.integrator: str | None = None   # the input's own "fix pc_nve ..." line
-        self._own = False                    # (issuing our own version of it)
+        self.neighbor: str | None = None     # its "neighbor SKIN STYLE" line
+        self.neigh_modify: str | None = None     # and its "neigh_modify ..." line
+        self.skin: float | None = None       # the skin a freeze set [m] (None: the input's)
+        self._own = False                    # (issuing our own versions of them)
 
-    def _integrate(self, line: str | None) -> None:
-        """(Re)define the integrator fix pc_nve by ``line``: LAMMPS replaces a fix given
-        again with its ID and style in place (its position among the fixes kept)."""
-        if line is None:
+    def note(self, cmd: str) -> None:
+        """Every command the engine sends: the input's integrator and neighbour lines are
+        kept (a freeze gives them again, changed, and then the input's own back)."""
+        if self._own:
             return
+        words = cmd.split()
+        if words[:2] == ["fix", "pc_nve"]:
+            self.integrator = cmd
+        elif words[:1] == ["neighbor"]:
+            self.neighbor, self.skin = cmd, None
+        elif words[:1] == ["neigh_modify"]:
+            self.neigh_modify = cmd
+
+    def _own_command(self, line: str) -> None:
         self._own = True
         try:
             self.e.command(line)
         finally:
             self._own = False
 
-    def set(self, ids) -> None:
-        self.clear()
+    def _integrate(self, line: str | None) -> None:
+        """(Re)define the integrator fix pc_nve by ``line``: LAMMPS replaces a fix given
+        again with its ID and style in place (its position among the fixes kept)."""
+        if line is not None:
+            self._own_command(line)
+
+    def _skin(self, skin: float | None) -> None:
+        """The neighbour skin [m] from the next run on (None: the input's), and the near-
+        walls margin widened in proportion where it is larger. A rebuild of the lists costs
+        every particle's candidates while a region hold moves a few, and LAMMPS rebuilds
+        whenever one particle has moved half the skin: at 13,000 particles builds were a
+        third of a region step (docs/lammps-pitfalls.md 22). The caller keeps what a radius
+        may grow within a run tied to the input's skin."""
+        if skin == self.skin or self.neighbor is None:
+            return
+        words = self.neighbor.split()
+        self._own_command(self.neighbor if skin is None else
+                          " ".join([words[0], repr(float(skin))] + words[2:]))
+        if self.neigh_modify is not None:
+            # 'neighbor ... multi' sets the size classes back to one per atom type, so the
+            # input's collection/interval (and the rest of its neigh_modify) comes again:
+            # without it a run stopped at "Atom cutoff exceeds interval cutoffs"
+            self._own_command(self.neigh_modify)
+        near = getattr(self.e, "_near_walls", None)
+        if near is not None:
+            scale = 1.0 if skin is None else max(1.0, float(skin) / float(words[1]))
+            self.e.command(f"fix_modify pc_near_walls margin {near[0] * scale!r}")
+        self.skin = skin
+        self.e.mark_dirty()
+
+    def set(self, ids, skin: float | None = None) -> None:
+        self.clear(skin_too=False)
         e = self.e
         e.load_plugin(SKIP_STYLE)
         ids = np.unique(np.asarray(ids, np.int64))
@@ -90,11 +132,14 @@ class Freeze:
             # 33,000 particles, 40 % of a region step's fix work: docs/lammps-pitfalls.md 22)
             words = self.integrator.split()
             self._integrate(" ".join(words[:2] + ["pc_move"] + words[3:]))
+        self._skin(skin)
         self.active, self.moving = True, ids
         self.walls.take(ids)
         e.mark_dirty()       # the plugin takes its rows from the next neighbour build
 
-    def clear(self) -> None:
+    def clear(self, skin_too: bool = True) -> None:
+        if skin_too:
+            self._skin(None)
         if not self.active:
             return
         self.walls.release()
@@ -155,15 +200,18 @@ class FrozenWalls:
         self.pending = None
         if any(e.wall_velocity(w) != 0.0 for w in e._walls):
             return
-        p = e.particles()
         for w in e._walls:
-            rows = e._gather(e._wall_contacts(w))
-            rows = rows[~np.isin(rows[:, 0].astype(np.int64), moving)]
-            arm = p.position[p.rows(rows[:, 0].astype(np.int64))] - rows[:, 4:7]
-            fn = np.einsum("ij,ij->i", rows[:, 1:4], arm) / \
-                np.sqrt(np.einsum("ij,ij->i", arm, arm) + 1e-300)      # as pc_fn_<wall>
-            self.rows[w], self.fn[w] = rows, fn
-            self.captured += len(rows)
+            rows = e._wall_contacts(w)
+            n = e._nlocal()
+            # each contact's normal force as LAMMPS' own variable gives it (pc_fn_<wall>)
+            fn_atom, local = self._fn_atoms(w, n), e._atom("id", n, dtype=np.float64)
+            order = np.argsort(local, kind="stable")
+            fn = fn_atom[order[np.searchsorted(local[order], rows[:, 0])]] if len(rows) else \
+                np.zeros(0)
+            rows, fn = e._gather(rows), e._gather(fn)
+            frozen = ~np.isin(rows[:, 0].astype(np.int64), moving)
+            self.rows[w], self.fn[w] = rows[frozen], fn[frozen]
+            self.captured += int(frozen.sum())
         self._totals()
         self.live = True          # until the next force computation, with the walls kept
         # out of the wall fixes' group now (not by redefining the plugin fix, which would
@@ -228,10 +276,42 @@ class FrozenWalls:
         index = np.concatenate([local_index, mine])
         return np.concatenate([rows, extra[at]])[np.argsort(index, kind="stable")]
 
+    def _fn_atoms(self, name: str, n: int) -> np.ndarray:
+        lm = self.e._lm
+        if not n:
+            return np.zeros(0)
+        return np.array(self.e.lmp.numpy.extract_variable(f"pc_fn_{name}", "all",
+                                                          lm.LMP_VAR_ATOM)[:n], float)
+
     def add_sums(self, name: str, values: np.ndarray) -> np.ndarray:
-        """The pc_wall_<name> compute's (fx, fy, fz, fn) with the frozen particles' part."""
-        s = self.sums.get(name)
-        return values if s is None or self.live else values + s
+        """The pc_wall_<name> compute's (fx, fy, fz, fn) with the frozen particles' part.
+        Summed as that compute sums (atom by atom in local order, then over the ranks), with
+        the kept contacts in their atoms' places: the part LAMMPS summed plus the kept part
+        differed from the all-walls sum in the last bit (a plate stress read in a hold)."""
+        if self.sums.get(name) is None or self.live:
+            return values
+        e, lm = self.e, self.e._lm
+        n = e._nlocal()
+        per_atom = np.zeros((n, 4))
+        arr = e.lmp.numpy.extract_fix(f"wall_{name}", lm.LMP_STYLE_ATOM, lm.LMP_TYPE_ARRAY)
+        if n and arr is not None:
+            per_atom[:, :3] = arr[:n, 1:4]
+            per_atom[:, 3] = self._fn_atoms(name, n)
+        kept = self.rows[name]
+        ids = e._atom("id", n, dtype=np.float64)
+        mine = np.nonzero(np.isin(ids, kept[:, 0]))[0]
+        if len(mine):
+            order = np.argsort(kept[:, 0], kind="stable")
+            at = order[np.searchsorted(kept[order, 0], ids[mine])]
+            per_atom[mine, :3], per_atom[mine, 3] = kept[at, 1:4], self.fn[name][at]
+        # (cumsum adds one value after the other, as the compute's loop: a sum's order
+        # decides its last bit)
+        local = np.cumsum(per_atom, axis=0)[-1] if n else np.zeros(4)
+        parts = e.allgather(local)
+        total = parts[0]
+        for part in parts[1:]:
+            total = total + part
+        return total
 
     def add_max(self, fn_max: float) -> float:
         return fn_max if self.live or not self.taken else max(fn_max, self.fn_max)
@@ -255,11 +335,12 @@ class LammpsFreeze:
                 self._can_freeze = False
         return self._can_freeze
 
-    def freeze_except(self, ids) -> None:
+    def freeze_except(self, ids, skin: float | None = None) -> None:
         """From the next run on, only particles ``ids`` move; every other one is at rest
         (velocity and spin set to 0 now) and its pairs with other frozen ones are not
-        computed. Called again, it replaces the moving set."""
-        self.freeze.set(ids)
+        computed; ``skin`` [m]: the neighbour skin until :meth:`unfreeze` (None: the
+        input's). Called again, it replaces the moving set."""
+        self.freeze.set(ids, skin)
 
     def unfreeze(self) -> None:
         """Every particle moves again (the frozen ones from rest: set their velocities)."""

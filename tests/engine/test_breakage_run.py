@@ -155,15 +155,18 @@ def test_the_time_step_follows_the_smallest_fragment(tmp_path):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("expansion,region", [("concurrent", 0.0), ("static_solve", 0.0),
-                                              ("static_solve", 1.0)])
-def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion, region):
+@pytest.mark.parametrize("expansion,region,skin", [("concurrent", 0.0, 1.0),
+                                                   ("static_solve", 0.0, 1.0),
+                                                   ("static_solve", 1.0, 1.0),
+                                                   ("static_solve", 1.0, 4.0)])
+def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion, region, skin):
     """The hexagonal layer on 2 MPI ranks with verify_decisions: at every check the ranks'
     distributed decision is compared with the assessment of the gathered contacts (what one
     rank decides); a difference stops the run (DecisionMismatch). With the static solve the
     ramps, the halt rule and the hold masses run on both ranks too, and with holds that
     move a region (1 parent radius) the freeze, its integrator and its kept wall contacts
-    (each rank adds those of the particles it owns) across rebalances."""
+    (each rank adds those of the particles it owns) across rebalances, also with a
+    neighbour skin of 4 loading skins during those holds."""
     import os
     import subprocess
     import sys
@@ -176,6 +179,9 @@ def test_two_ranks_decide_like_one_and_conserve_mass(tmp_path, expansion, region
         "from pycrush.engine.lammps import mpi_world\n"
         f"cfg = hex_config(verify_decisions=True, expansion={expansion!r}, "
         f"hold_region_radii={region!r})\n"
+        "import dataclasses\n"
+        "cfg = dataclasses.replace(cfg, numerics=dataclasses.replace(cfg.numerics, "
+        f"region_hold_skin_factor={skin!r}))\n"
         "d = placed_driver(cfg, sys.argv[1], *hex_layer(R), engine='lammps')\n"
         "d.comm = mpi_world(); d.rank = d.comm.Get_rank()\n"
         # threshold 1: the sub-domains are re-cut after every change of atoms that leaves

@@ -90,15 +90,39 @@ def _assert_same(out):
             np.testing.assert_array_equal(a[table][k], b[table][k], err_msg=f"{table}/{k}")
 
 
-@pytest.mark.parametrize("region", [0.0, 1.0])
-def test_breaking_with_the_walls_near_only_is_the_run_with_every_particle_bit_for_bit(tmp_path, region):
+@pytest.mark.parametrize("region, skin, style", [(0.0, 1.0, "bin"), (1.0, 1.0, "bin"),
+                                                 (1.0, 4.0, "bin"), (1.0, 4.0, "multi")])
+def test_breaking_with_the_walls_near_only_is_the_run_with_every_particle_bit_for_bit(
+        tmp_path, region, skin, style):
     """Whole-specimen holds, and holds that move only a region (1 parent radius beyond each
-    breaking parent: frozen particles near a wall stay in the group, as they are now)."""
+    breaking parent: frozen particles near a wall stay in the group, as they are now), with
+    the loading's neighbour skin and with 4 of them during the region holds (the near-walls
+    margin widened with it, back after each hold), also with multi lists (whose size classes
+    the skin's 'neighbor' command would set back to one)."""
     cfg = hex_config(expansion="static_solve", hold_ramp_steps=2000, hold_max_steps=50_000,
                      hold_region_radii=region)
+    cfg = dataclasses.replace(cfg, numerics=dataclasses.replace(
+        cfg.numerics, region_hold_skin_factor=skin, neighbor_style=style))
+    if style == "multi":    # (its size classes reach 1.1 x the largest diameter: 3 mm here)
+        cfg = dataclasses.replace(cfg, specimen=dataclasses.replace(
+            cfg.specimen, particle_diameter_max_mm=2 * HEX_R * 1e3))
     out = _pair(tmp_path, cfg, hex_layer(HEX_R), lambda: [Watch()])
     _assert_same(out)
     tables, (watch,) = out[True]
+    if skin != 1.0:     # the skin was changed for every hold and given back after it
+        lines = (tmp_path / "True" / "lammps_input.lmp").read_text().splitlines()
+        skins = [float(line.split()[1]) for line in lines if line.startswith("neighbor ")]
+        loading = skins[0]
+        widened = [x for x in skins if x != loading]
+        assert widened and all(x == pytest.approx(skin * loading) for x in widened)
+        # (the input's own line comes again at every checkpoint reload too)
+        assert all(b == loading for a, b in zip(skins, skins[1:]) if a != loading)
+        assert skins[-1] == loading
+        margins = [line for line in lines if line.startswith("fix_modify pc_near_walls margin")]
+        assert len(margins) == 2 * len(widened)
+        if style == "multi":    # the input's size classes came again after every change
+            classes = [k for k, line in enumerate(lines) if "collection/interval" in line]
+            assert len(classes) >= 2 * len(widened)
     assert len(tables["events"]["step"]) >= 7               # the layer broke, fragments made
     assert min(watch.shares) < 1.0                           # fragments were left out
     if region:                                               # holds froze part of the layer

@@ -30,10 +30,11 @@ class SpyEngine(FakeEngine):
         p = self.particles(np.array([FAR]))
         return p.position[0].copy(), p.velocity[0].copy()
 
-    def freeze_except(self, ids):
+    def freeze_except(self, ids, skin=None):
         if self._moving is None:
             self.log.append(("freeze", *self._far(), np.isin(FAR, ids)))
-        super().freeze_except(ids)
+        self.skins = getattr(self, "skins", []) + [skin]
+        super().freeze_except(ids, skin)
 
     def unfreeze(self):
         super().unfreeze()
@@ -58,8 +59,9 @@ class Drift(Hook):
             self.engine = ctx.engine
 
 
-def _cfg(**breakage):
-    return config(compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
+def _cfg(numerics=None, **breakage):
+    return config(numerics=numerics or {},
+                  compression={"plate_speed_m_s": 0.05, "displacement_mm": 0.8,
                                "snapshot_interval_mm": 0.2},
                   breakage={"enabled": True, "configuration": 4, "check_interval_s": 3.2e-6,
                             "comminution_limit": 0.1, "expansion": "static_solve",
@@ -74,8 +76,8 @@ class NoFreezeEngine(SpyEngine):
         return False
 
 
-def _run(tmp_path, engine=SpyEngine, **breakage):
-    cfg = _cfg(**breakage)
+def _run(tmp_path, engine=SpyEngine, numerics=None, **breakage):
+    cfg = _cfg(numerics, **breakage)
     # the breaking grain on the axis (id 1); the far one (id 2, radius R/2, resting on the
     # bottom plate without overlap) 6 R off it, beyond the region of hold_region_radii = 1
     # (2.5 R from the axis)
@@ -148,3 +150,16 @@ def test_a_region_out_of_range_is_a_one_line_error(bad):
     from pycrush.config import ConfigError
     with pytest.raises(ConfigError, match="hold_region_radii"):
         _cfg(hold_region_radii=bad)
+
+
+def test_a_region_hold_asks_for_its_own_neighbour_skin_and_only_that(tmp_path):
+    """[numerics].region_hold_skin_factor: every freeze of a region hold passes the engine
+    that many loading skins; at the default (1) none is passed (the input's stays)."""
+    _, _, e, _ = _run(tmp_path / "default", hold_region_radii=1.0)
+    assert e.skins and all(s is None for s in e.skins)
+    cfg, _, e, _ = _run(tmp_path / "wide", hold_region_radii=1.0,
+                        numerics={"region_hold_skin_factor": 3.0})
+    skin = cfg.numerics.neighbor_skin_fraction * cfg.specimen.d_min
+    assert cfg.numerics.region_hold_skin_factor == 3.0
+    assert e.skins and all(s == pytest.approx(3.0 * skin, rel=1e-12) for s in e.skins)
+

@@ -1,4 +1,6 @@
 // fix ID GROUP near/walls TARGET MARGIN INTERVAL REGION [REGION ...] [exclude GROUP2]
+// fix_modify ID margin MARGIN    (a new margin from the next renewal on: pycrush widens it
+//                                 with the neighbour skin of a region hold)
 //
 // Keeps the static group TARGET equal to the atoms of GROUP that are within MARGIN of
 // touching one of the REGIONs (centre inside the region and within radius + MARGIN of its
@@ -101,6 +103,16 @@ class FixNearWalls : public Fix {
   void pre_force(int) override
   {
     if (now() - last >= interval) renew();
+  }
+
+  int modify_param(int narg, char **arg) override
+  {
+    if (strcmp(arg[0], "margin") != 0) return 0;
+    if (narg < 2) error->all(FLERR, "fix_modify near/walls: margin MARGIN expected");
+    const double value = utils::numeric(FLERR, arg[1], false, lmp);
+    if (value <= 0.0) error->all(FLERR, "fix_modify near/walls: MARGIN must be positive");
+    margin = value;
+    return 2;
   }
 
   double compute_scalar() override
