@@ -163,16 +163,14 @@ class Freeze:
 class FrozenWalls:
     """The frozen particles' wall contacts during a freeze, read once at rest (see the
     module docstring). ``rows[wall]``: (id, fx, fy, fz, px, py, pz) like the wall fix's own
-    contact rows, over every rank; ``sums[wall]``: their (fx, fy, fz, normal force) summed
-    as the engine's pc_wall_<wall> compute sums them; ``fn_max``: their largest normal
-    force."""
+    contact rows, over every rank; ``fn[wall]``: their normal forces as LAMMPS' variable
+    pc_fn_<wall> gives them; ``fn_max``: the largest."""
 
     def __init__(self, engine):
         self.e = engine
         self.pending: np.ndarray | None = None     # the moving ids of a freeze not yet read
         self.rows: dict[str, np.ndarray] = {}
         self.fn: dict[str, np.ndarray] = {}       # their normal forces
-        self.sums: dict[str, np.ndarray] = {}
         self.fn_max = 0.0
         self.live = False       # the wall fixes' arrays still hold the frozen rows too
         self.released = False   # the walls act on them again from the next run on
@@ -223,8 +221,6 @@ class FrozenWalls:
             e.command(cmd)
 
     def _totals(self) -> None:
-        self.sums = {w: np.append(r[:, 1:4].sum(axis=0), self.fn[w].sum())
-                     for w, r in self.rows.items()}
         self.fn_max = max([float(f.max()) for f in self.fn.values() if len(f)] + [0.0])
 
     def forget(self, ids) -> None:
@@ -254,7 +250,7 @@ class FrozenWalls:
         if not cmd.startswith("run"):
             return
         if self.released:             # that force computation had every particle again
-            self.rows, self.fn, self.sums, self.fn_max = {}, {}, {}, 0.0
+            self.rows, self.fn, self.fn_max = {}, {}, 0.0
             self.released = False
         self.live = False             # (or it left the frozen rows out)
 
@@ -267,14 +263,19 @@ class FrozenWalls:
         extra = self.rows.get(name)
         if extra is None or not len(extra) or self.live:
             return rows
-        frozen = extra[:, 0]
-        mine = np.nonzero(np.isin(local_ids, frozen))[0]
+        mine, at = self._kept_at(name, local_ids)
         if not len(mine):
             return rows
-        order = np.argsort(frozen, kind="stable")
-        at = order[np.searchsorted(frozen[order], local_ids[mine])]
         index = np.concatenate([local_index, mine])
         return np.concatenate([rows, extra[at]])[np.argsort(index, kind="stable")]
+
+    def _kept_at(self, name: str, local_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The local atoms with a kept contact on wall ``name`` (their indices in
+        ``local_ids``) and where each one's row is in ``rows[name]``."""
+        frozen = self.rows[name][:, 0]
+        mine = np.nonzero(np.isin(local_ids, frozen))[0]
+        order = np.argsort(frozen, kind="stable")
+        return mine, order[np.searchsorted(frozen[order], local_ids[mine])]
 
     def _fn_atoms(self, name: str, n: int) -> np.ndarray:
         lm = self.e._lm
@@ -288,7 +289,7 @@ class FrozenWalls:
         Summed as that compute sums (atom by atom in local order, then over the ranks), with
         the kept contacts in their atoms' places: the part LAMMPS summed plus the kept part
         differed from the all-walls sum in the last bit (a plate stress read in a hold)."""
-        if self.sums.get(name) is None or self.live:
+        if self.rows.get(name) is None or self.live:
             return values
         e, lm = self.e, self.e._lm
         n = e._nlocal()
@@ -297,13 +298,9 @@ class FrozenWalls:
         if n and arr is not None:
             per_atom[:, :3] = arr[:n, 1:4]
             per_atom[:, 3] = self._fn_atoms(name, n)
-        kept = self.rows[name]
-        ids = e._atom("id", n, dtype=np.float64)
-        mine = np.nonzero(np.isin(ids, kept[:, 0]))[0]
+        mine, at = self._kept_at(name, e._atom("id", n, dtype=np.float64))
         if len(mine):
-            order = np.argsort(kept[:, 0], kind="stable")
-            at = order[np.searchsorted(kept[order, 0], ids[mine])]
-            per_atom[mine, :3], per_atom[mine, 3] = kept[at, 1:4], self.fn[name][at]
+            per_atom[mine, :3], per_atom[mine, 3] = self.rows[name][at, 1:4], self.fn[name][at]
         # (cumsum adds one value after the other, as the compute's loop: a sum's order
         # decides its last bit)
         local = np.cumsum(per_atom, axis=0)[-1] if n else np.zeros(4)
