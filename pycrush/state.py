@@ -29,6 +29,38 @@ PARTICLE_PROPERTIES: dict[str, tuple[str, type]] = {
 }
 
 
+def positions_in_sorted(sorted_ids: np.ndarray, values: np.ndarray,
+                        cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Where each of ``values`` is in the sorted, unique ``sorted_ids``, and whether it is
+    there (where not, the position is 0). Ids are dense integers (LAMMPS atom ids), so a
+    table id -> position answers a contact table's 40,000 lookups in a tenth of what binary
+    searches take (1 ms each at 13,000 particles, 4 % of a region hold's wall time); few
+    values, or ids spread far wider than their number, take the binary search. ``cache``: a
+    dict to keep the table in, for ids that do not change."""
+    values = np.asarray(values, np.int64)
+    n = len(sorted_ids)
+    if n == 0 or len(values) == 0:
+        return np.zeros(len(values), np.int64), np.zeros(len(values), bool)
+    lo, hi = int(sorted_ids[0]), int(sorted_ids[-1])
+    if len(values) < 64 or hi - lo >= 4 * n + 4096:
+        k = np.minimum(np.searchsorted(sorted_ids, values), n - 1)
+        found = sorted_ids[k] == values
+        return np.where(found, k, 0), found
+    table = cache.get("_row_table") if cache is not None else None
+    if table is None or table[0] is not sorted_ids:
+        rows = np.full(hi - lo + 1, -1, np.int64)
+        rows[sorted_ids - lo] = np.arange(n)
+        table = (sorted_ids, rows)
+        if cache is not None:
+            cache["_row_table"] = table
+    rows = table[1]
+    at = values - lo
+    inside = (at >= 0) & (at < len(rows))
+    k = np.where(inside, rows[np.where(inside, at, 0)], -1)
+    found = k >= 0
+    return np.where(found, k, 0), found
+
+
 @dataclass
 class ParticleState:
     """Per-particle arrays, sorted by id.
@@ -85,10 +117,11 @@ class ParticleState:
     def rows(self, ids) -> np.ndarray:
         """Row of each id (ids must all be present; the state is sorted by id)."""
         ids = np.asarray(ids, np.int64)
-        k = np.searchsorted(self.id, ids)
-        if len(ids) and (np.any(k >= len(self.id)) or np.any(self.id[np.minimum(k, len(self.id) - 1)] != ids)):
-            missing = ids[(k >= len(self.id)) | (self.id[np.minimum(k, len(self.id) - 1)] != ids)]
-            raise KeyError(f"particle id {int(missing[0])} is not in this particle state")
+        # (a read-only state, the engine's shared read, keeps its id -> row table)
+        cache = None if self.id.flags.writeable else self.__dict__
+        k, found = positions_in_sorted(self.id, ids, cache)
+        if not found.all():
+            raise KeyError(f"particle id {int(ids[~found][0])} is not in this particle state")
         return k
 
     @classmethod

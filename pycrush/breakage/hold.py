@@ -50,6 +50,7 @@ import numpy as np
 
 from ..mechanics import RAMP_PROFILES, effective_modulus, ramp_fraction, ramp_time_fraction
 from ..run.hooks import StageContext
+from ..state import positions_in_sorted
 from .replacement import ramp_radius
 
 if TYPE_CHECKING:
@@ -94,8 +95,7 @@ def contact_stiffness(ids: np.ndarray, radius: np.ndarray, contacts, youngs_star
 
 def _index(ids: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Positions of ``values`` in the sorted ``ids``, and which of them are there."""
-    i = np.clip(np.searchsorted(ids, values), 0, len(ids) - 1)
-    return i, ids[i] == values
+    return positions_in_sorted(ids, values)
 
 
 def rotation_factor(poisson_ratio: float) -> float:
