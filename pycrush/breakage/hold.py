@@ -260,8 +260,10 @@ class StaticHold:
     def _chunk(self, ctx: StageContext, dt: float, check_steps: int, batches: list[dict]) -> int:
         """Steps of the next run: the check interval, shorter while fragments grow so that
         no radius grows by more than ``hold_growth_per_run`` of the neighbour skin within one
-        run (growing radii never trigger a neighbour rebuild; each run starts with one; a pair
-        of growing particles closes by twice that, the rest of the skin covers their motion).
+        run (growing radii never trigger a neighbour rebuild by themselves: the engine builds
+        the lists again whenever a radius has grown that much, or at each run's start where
+        it cannot; a pair of growing particles closes by twice that, the rest of the skin
+        covers their motion).
         A check follows every run, so this also sets how often particles are checked while
         fragments grow: at 0.25 instead of 0.125, 18 % fewer breakages were found in holds
         (docs/convergence-static_solve.md). A linear ramp
@@ -425,7 +427,10 @@ class StaticHold:
         batch["dr"] = float(np.max(batch["r1"] - batch["r0"]))
         batch["rate"] = batch["dr"] / ramp * RAMP_PROFILES[profile][1]
         batch["r_spin"], batch["ramp_done"] = np.array(batch["r0"], float), False
-        ctx.engine.start_growth(batch["ids"], batch["r1"], ramp, profile=profile)
+        # (the lists are built again whenever a radius has grown what _chunk lets one run
+        # grow, so a ramp's runs need no setup of their own)
+        ctx.engine.start_growth(batch["ids"], batch["r1"], ramp, profile=profile,
+                                rebuild_after=self.b.hold_growth_per_run * self.hook.neighbor_skin)
 
     @staticmethod
     def _update_radii(ctx: StageContext, batches: list[dict]) -> None:

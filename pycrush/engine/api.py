@@ -74,10 +74,13 @@ class Engine(Protocol):
 
     # ---- static solves (a held expansion): growth and halting inside the engine
     def start_growth(self, ids: np.ndarray, radius_final: np.ndarray, duration: float,
-                     profile: str = "linear") -> None:
+                     profile: str = "linear", rebuild_after: float = 0.0) -> None:
         """Grow ``ids`` every step from their radii now to ``radius_final``, the ramp ending
         ``duration`` seconds of simulated time from now, along ``profile`` (linear in time,
-        or another of pycrush.mechanics.RAMP_PROFILES); masses unchanged."""
+        or another of pycrush.mechanics.RAMP_PROFILES); masses unchanged. ``rebuild_after``
+        [m]: contacts are found again (neighbour lists) whenever a radius has grown by this
+        much since they last were, so the caller need not keep one run's growth below the
+        skin; 0: at the start of every run only."""
     def stop_growth(self, ids: np.ndarray | None = None) -> None:
         """End the ramps of ``ids`` (None: all); radii stay where they are."""
     def set_halt(self, ids: np.ndarray, ratio_below: float, speed_below: float,

@@ -35,7 +35,8 @@ class FakeSolve:
     """Radius ramps and a halt rule, as the LAMMPS engine has (pycrush/engine/lammps_solve.py)."""
 
     # ---- static solves: linear radius ramps and a halt rule, as the LAMMPS engine has
-    def start_growth(self, ids, radius_final, duration: float, profile: str = "linear") -> None:
+    def start_growth(self, ids, radius_final, duration: float, profile: str = "linear",
+                     rebuild_after: float = 0.0) -> None:
         self._profile = profile
         ids = np.asarray(ids, np.int64)
         p = self.particles(ids)

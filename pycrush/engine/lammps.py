@@ -141,6 +141,7 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
         self._dirty = True            # atoms/radii changed: the next run needs 'pre yes'
         self._topology_changed = False  # atoms created/deleted since the last force computation
         self._needs_setup = False     # computes defined since the last run
+        self._running = False         # (inside run(): its own 'run' command)
         self._measurements = False
         self._walls: dict[str, int] = {}
         self.step_offset = 0
@@ -207,6 +208,10 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
     def command(self, cmd: str, where: str = "", record: bool = True) -> None:
         """One LAMMPS command; ``record=False`` keeps it out of lammps_input.lmp (bookkeeping
         the caller describes there itself)."""
+        if cmd.startswith("run") and not self._running:
+            # a setup other than a run's own (a reload's 'run 0', a restart's) would take
+            # the radii of now as a lasting ramp's reference again: its growth would compound
+            self.ramp.drop()
         if record:
             self._input.write(cmd)
         self.freeze.note(cmd)           # (a region hold gives some lines again)
@@ -291,7 +296,11 @@ class LammpsEngine(LammpsReading, LammpsWalls, LammpsAtoms, LammpsSolve, LammpsF
         try:
             line = f"run {int(steps)} pre {'yes' if self._dirty else 'no'} post no"
             self._input.run(line)
-            self.command(line, record=False)
+            self._running = True
+            try:
+                self.command(line, record=False)
+            finally:
+                self._running = False
             self._dirty = self._topology_changed = self._needs_setup = False
         finally:
             # (after the reset: the ramp's unfix needs the next run to set up, which its

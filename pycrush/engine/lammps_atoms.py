@@ -26,6 +26,7 @@ class LammpsAtoms:
         if np.any(~np.isfinite(position)):
             raise EngineError("create_particles: non-finite position")
         before = self.natoms
+        self.ramp.drop()                 # (no fix adapt while atoms come or go)
         self.lmp.create_atoms(n, ids.tolist(), [atom_type] * n, position.ravel().tolist(),
                               None if velocity is None else np.asarray(velocity, float).ravel().tolist())
         self._version += 1
@@ -67,13 +68,21 @@ class LammpsAtoms:
                 arr[li] = np.asarray(value, float).reshape(len(ids), 3)[mine]
             else:
                 arr[li] = np.broadcast_to(np.asarray(value), ids.shape)[mine]
-        self._dirty = True
+        # a radius or a position needs a setup ('pre yes': lists built again; a radius grown
+        # without it had no force on its new contacts, a position moved across a sub-domain
+        # is migrated there). Masses, velocities, spins and pycrush's properties LAMMPS reads
+        # afresh at every step, so after them the next run goes on as one run would ('pre
+        # no'): a setup per run was 13 % of a region hold's LAMMPS time at 13,000 particles,
+        # and a hold's every run changes masses or spins (docs/lammps-pitfalls.md 30)
+        if any(values.get(k) is not None for k in ("radius", "position")):
+            self._dirty = True
         self._version += 1
 
     def delete_particles(self, ids: Iterable[int]) -> None:
         ids = [int(i) for i in ids]
         if not ids:
             return
+        self.ramp.drop()       # a fix adapt still defined when atoms were deleted crashed LAMMPS
         for k in range(0, len(ids), 500):     # chunks keep each command line short
             self.command(f"group pc_delete id {' '.join(map(str, ids[k:k + 500]))}")
         self.command("delete_atoms group pc_delete compress no")

@@ -191,7 +191,7 @@ class FrozenWalls:
     def after_run(self) -> None:
         """After a run whose every step had the frozen particles at rest: their wall
         contacts are those of every later step of the freeze, as long as no wall moves
-        (each run of a freeze starts with 'pre yes' anyway)."""
+        (its first run sets up: the freeze's fixes are new)."""
         e, moving = self.e, self.pending
         if moving is None:
             return

@@ -25,6 +25,7 @@ SOURCES = Path(__file__).with_name("plugins")
 # style -> (its category, the source that defines it; one source may define several styles)
 PLUGINS = {"skip/frozen/pairs": ("fix", "skip_frozen_pairs.cpp"),
            "near/walls": ("fix", "near_walls.cpp"),
+           "rebuild/on/growth": ("fix", "rebuild_on_growth.cpp"),
            "contacts/local/pairlist": ("compute", "pair_list_contacts.cpp"),
            "contact/atom/pairlist": ("compute", "pair_list_contacts.cpp")}
 

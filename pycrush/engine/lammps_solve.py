@@ -11,11 +11,18 @@ and a ratio gathered into Python every 10 steps was 90 % of a paper-scale run):
   that moment: each particle's rate r' / r in this run is (r_final - r_now) / r_now / (time
   left), and particles of equal rate share one group and one variable; the growth is linear
   in radius and continuous across runs, and ends exactly on r_final.
-  Each run starts with ``pre yes`` (a full neighbour build), because growing radii never
-  trigger a rebuild by themselves: the caller keeps the growth of one run below the skin.
-  The groups are those of one run: particles that grow at the same relative rate in it
-  (one batch, mostly), so LAMMPS' 32 groups limit one run, never a hold. The fixes are
-  removed after each run: a fix adapt still defined when atoms were deleted crashed LAMMPS.
+  Growing radii never trigger a neighbour-list rebuild by themselves. With a rebuild
+  bound (``rebuild_after``, the caller's growth per run) and the pycrush plugin ``fix
+  rebuild/on/growth``, a linear ramp's plan lasts over the runs that follow, `pre no`, as
+  one run would go on, and the plugin asks for a build whenever a radius has grown by the
+  bound since the last one; the plan is made again from the radii of the moment at every
+  setup that something else asks for (atoms or radii changed, a fix defined). Without the
+  plugin (no compiler), along other profiles, or where the rates had to be binned, each
+  run starts with ``pre yes`` (a full neighbour build) and the caller keeps the growth of
+  one run below the skin. The groups are those of one plan: particles that grow at the
+  same relative rate in it (one batch, mostly), so LAMMPS' 32 groups limit one plan, never
+  a hold. The fixes are removed before atoms are created or deleted (a fix adapt still
+  defined when atoms were deleted crashed LAMMPS) and whenever the plan ends.
 - :class:`Halt` ends a run on a condition computed inside LAMMPS (``fix halt``): the mean
   unbalanced force of a group of particles over the mean normal force of their contacts
   below a tolerance AND no particle of the group without a pair contact faster than a
@@ -31,7 +38,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..mechanics import ramp_fraction
+from .api import EngineError
+from .lammps_read import _warn_once
 
+REBUILD_STYLE = "rebuild/on/growth"
 MAX_RAMP_GROUPS = 12      # LAMMPS has 32 groups; the templates and pycrush use a few
 
 
@@ -76,20 +86,27 @@ class GrowthRamp:
         self.r_start = np.zeros(0)     # (profiles other than linear: where and when each
         self.t_start = np.zeros(0)     # ramp began)
         self.profile = "linear"
+        self.rebuild_after = 0.0       # [m] growth between neighbour builds (0: a setup a run)
         self._groups = 0               # ramp groups defined in LAMMPS now
+        self._lasting = False          # and their plan goes on over 'pre no' runs
+        self._rebuild = None           # the plugin fix's bound now (None: not defined)
 
     @property
     def active(self) -> bool:
         return len(self.ids) > 0
 
-    def start(self, ids, radius_final, duration: float, profile: str = "linear") -> None:
+    def start(self, ids, radius_final, duration: float, profile: str = "linear",
+              rebuild_after: float = 0.0) -> None:
         """Add particles ``ids`` growing from their radius now to ``radius_final``, ending
         ``duration`` seconds of simulated time from now, along ``profile``
         (pycrush.mechanics.RAMP_PROFILES; one profile for all ramps at a time). Particles
-        already ramping keep their own end."""
+        already ramping keep their own end. ``rebuild_after`` [m]: the neighbour lists are
+        built again whenever a radius has grown by this much (0: at every run's setup)."""
         if self.active and profile != self.profile:
             raise ValueError(f"a {profile} ramp while {self.profile} ramps are running")
         self.profile = profile
+        self.rebuild_after = float(rebuild_after)
+        self.drop()                      # (a plan with these particles is made at the next run)
         ids = np.asarray(ids, np.int64)
         keep = ~np.isin(self.ids, ids)
         self.ids = np.concatenate([self.ids[keep], ids])
@@ -103,8 +120,11 @@ class GrowthRamp:
             self.t_start = np.concatenate([self.t_start[keep], np.full(len(ids), self.e.time)])
         self.e.record(f"{len(ids)} particles (ids {ids.min()}..{ids.max()}) grow "
                       + ("linearly" if profile == "linear" else f"along the {profile} profile")
-                      + f" to their final radii by time {self.e.time + duration!r}: before every "
-                      f"run a fix adapt per group of equal rate (pc_ramp*), removed after it")
+                      + f" to their final radii by time {self.e.time + duration!r}: a fix adapt "
+                      f"per group of equal rate (pc_ramp*), planned at a setup and removed after "
+                      f"the run" + (f" or, with the lists built again whenever a radius has grown "
+                                    f"{self.rebuild_after!r} m (fix pc_regrow), when the plan ends"
+                                    if self.rebuild_after > 0.0 else ""))
 
     def remove(self, ids) -> None:
         """Stop ramping ``ids`` (their radius stays where it is)."""
@@ -112,24 +132,31 @@ class GrowthRamp:
         self.ids, self.r_final, self.t_end = self.ids[keep], self.r_final[keep], self.t_end[keep]
         if self.profile != "linear":
             self.r_start, self.t_start = self.r_start[keep], self.t_start[keep]
+        if not keep.all():
+            self.drop()                  # (the plan had them)
 
     def stop(self) -> None:
         self.remove(self.ids)
 
     # ---------------------------------------------------------------- LAMMPS side
     def before_run(self, steps: int) -> None:
-        """Define this run's growth from the radii of now (called before every run)."""
+        """Plan the growth from the radii of now (called before every run), unless the plan
+        of the last setup goes on: a lasting plan and nothing that asks for a setup since."""
         if not self.active:
             return
+        if self._groups and self._lasting and not self.e._dirty:
+            return
+        self.drop()
         now, dt = float(self.e.time), float(self.e.timestep)
         run = steps * dt
         order = np.argsort(self.ids)
         ids, r_final, t_end = self.ids[order], self.r_final[order], self.t_end[order]
         r_now = self.e.particles(ids).radius
         left = np.maximum(t_end - now, dt)                  # the rest of each ramp [s]
+        lasting = self.profile == "linear" and self.rebuild_after > 0.0 and self._rebuilds()
         if self.profile == "linear":
             rate = np.maximum(r_final - r_now, 0.0) / r_now / left
-            span = np.minimum(left, run)
+            span = left if lasting else np.minimum(left, run)
         else:   # this run's segment: from the radius now to the profile's at the run's end
             r0, t0 = self.r_start[order], self.t_start[order]
             span = np.minimum(left, run)
@@ -137,23 +164,39 @@ class GrowthRamp:
             target = r0 + (r_final - r0) * ramp_fraction(u, self.profile)
             rate = np.maximum(target - r_now, 0.0) / r_now / span
         labels, g_rate, g_span = ramp_classes(rate, span)
+        # (rates binned coarser than round-off are planned again at the next run: their
+        # error does not last)
+        self._lasting = lasting and bool(np.all(np.abs(g_rate[labels] - rate) <= 1e-9 * rate))
         for g in range(len(g_rate)):
             name = f"pc_ramp{g}"
             for cmd in id_group_commands(name, ids[labels == g]):
                 self.e.command(cmd, record=False)
             q, te = float(g_rate[g]), float(g_span[g])
-            # s(t) = 1 + q (t - now) until the group's ramp or the run ends, then constant
+            # s(t) = 1 + q (t - now) until the group's ramp (or this run) ends, then constant
             self.e.command(f"variable {name} equal 1.0+{q!r}*ternary(time-{now!r}<{te!r},"
                            f"time-{now!r},{te!r})", record=False)
             self.e.command(f"fix {name} {name} adapt 1 atom diameter v_{name} "
                            f"scale yes mass no reset no", record=False)
         self._groups = len(g_rate)
+        self._bound(self.rebuild_after if self._lasting else 0.0)
         self.e.mark_dirty()      # the fixes act from the next setup on: 'pre yes'
 
     def after_run(self) -> None:
-        """Remove the fixes right after the run (a fix adapt left defined while atoms were
-        deleted crashed LAMMPS, and every run defines its own); ramps that have ended get
-        their exact final radii and are dropped."""
+        """After a run: the fixes of a plan for one run are removed (every run defines its
+        own); ramps that have ended get their exact final radii and are dropped (the plan
+        with them)."""
+        if self._groups and not self._lasting:
+            self.drop()
+        if not self.active:
+            return
+        done = self.t_end <= self.e.time + 1e-6 * self.e.timestep
+        if done.any():
+            self.e.set_per_atom(self.ids[done], radius=self.r_final[done])
+            self.remove(self.ids[done])
+
+    def drop(self) -> None:
+        """Remove the ramp's fixes and groups now (before atoms are created or deleted: a fix
+        adapt still defined then crashed LAMMPS); the next run plans again."""
         for g in range(self._groups):
             self.e.command(f"unfix pc_ramp{g}", record=False)
             self.e.command(f"group pc_ramp{g} delete", record=False)
@@ -162,13 +205,41 @@ class GrowthRamp:
             # 'run pre no' after an unfix segfaulted (a ramp that ended at a run's end, with
             # no other change before the next run)
             self.e.mark_dirty()
-        self._groups = 0
+        self._groups, self._lasting = 0, False
         if not self.active:
-            return
-        done = self.t_end <= self.e.time + 1e-6 * self.e.timestep
-        if done.any():
-            self.e.set_per_atom(self.ids[done], radius=self.r_final[done])
-            self.remove(self.ids[done])
+            self._bound(0.0)
+
+    def _rebuilds(self) -> bool:
+        """Whether the plugin that rebuilds the lists on growth is there (loaded now, once
+        per engine; without a compiler every run sets up, with one warning per process)."""
+        if self._rebuild is not None:
+            return True
+        if getattr(self, "_no_plugin", False):
+            return False
+        try:
+            self.e.load_plugin(REBUILD_STYLE)
+        except EngineError as exc:
+            _warn_once(f"pycrush: warning: every run of a growth ramp sets up (its neighbour "
+                       f"lists are built again at each run's start): {exc}", self.e.rank)
+            self._no_plugin = True
+            return False
+        self.e.command(f"fix pc_regrow all {REBUILD_STYLE} 0.0")
+        self.e.mark_dirty()
+        self._rebuild = 0.0
+        return True
+
+    def _bound(self, bound: float) -> None:
+        if self._rebuild is not None and bound != self._rebuild:
+            self.e.command(f"fix_modify pc_regrow bound {bound!r}", record=False)
+            self._rebuild = bound
+
+    def rebuilds_asked(self) -> int:
+        """Neighbour builds the plugin has asked for so far (0 without it)."""
+        if self._rebuild is None:
+            return 0
+        lm = self.e._lm
+        return int(self.e.lmp.numpy.extract_fix("pc_regrow", lm.LMP_STYLE_GLOBAL,
+                                                lm.LMP_TYPE_SCALAR))
 
 
 class Halt:
@@ -274,11 +345,13 @@ class LammpsSolve:
     """The static-solve hold's side of :class:`~pycrush.engine.lammps.LammpsEngine`: one growth
     ramp and one halt rule per instance (``self.ramp``, ``self.halt``, made in its __init__)."""
 
-    def start_growth(self, ids, radius_final, duration: float, profile: str = "linear") -> None:
+    def start_growth(self, ids, radius_final, duration: float, profile: str = "linear",
+                     rebuild_after: float = 0.0) -> None:
         """Grow ``ids`` from their radii now to ``radius_final`` within ``duration`` seconds
         of simulated time, every step, inside LAMMPS (masses unchanged), along ``profile``
-        (linear in time, or pycrush.mechanics.RAMP_PROFILES' others)."""
-        self.ramp.start(ids, radius_final, duration, profile)
+        (linear in time, or pycrush.mechanics.RAMP_PROFILES' others); ``rebuild_after`` [m]
+        see :meth:`GrowthRamp.start`."""
+        self.ramp.start(ids, radius_final, duration, profile, rebuild_after)
 
     def stop_growth(self, ids=None) -> None:
         """End the ramps of ``ids`` (default: all); radii stay where they are."""

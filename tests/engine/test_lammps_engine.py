@@ -97,6 +97,95 @@ def test_a_run_after_a_ramp_that_ended_at_a_runs_end_sets_up_again():
         assert s.particles().radius[0] == 0.0011
 
 
+def _run_lines(s, steps):
+    """Run ``steps`` and return the run command LAMMPS got."""
+    sent = []
+    orig = s.lmp.command
+    s.lmp.command = lambda cmd: (sent.append(cmd) if cmd.startswith("run") else None, orig(cmd))
+    try:
+        s.run(steps)
+    finally:
+        s.lmp.command = orig
+    return sent
+
+
+def test_only_radii_positions_and_atoms_make_the_next_run_set_up():
+    """Masses, velocities, spins and properties are read by LAMMPS at every step: a run after
+    them goes on 'pre no' (a hold writes them after every run); a radius, a position, a new
+    or deleted atom and any input need 'pre yes'."""
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.create_particles([1, 2], [[0, 0, 0.001], [0, 0, -0.00099]], radius=[0.001, 0.001],
+                           mass=[1e-5, 1e-5])
+        assert _run_lines(s, 5) == ["run 5 pre yes post no"]
+        s.set_per_atom([1], mass=[2e-5], velocity=[[0, 0, 0.1]], omega=[[1.0, 0, 0]],
+                       generation=[3], strength=[1e6])
+        assert _run_lines(s, 5) == ["run 5 pre no post no"]
+        for change in (dict(radius=[0.0011]), dict(position=[[0, 0, 0.0011]])):
+            s.set_per_atom([1], **change)
+            assert _run_lines(s, 5) == ["run 5 pre yes post no"]
+            assert _run_lines(s, 5) == ["run 5 pre no post no"]
+        s.create_particles([3], [[0.005, 0, 0]], radius=[0.001], mass=[1e-5])
+        assert _run_lines(s, 5) == ["run 5 pre yes post no"]
+        s.delete_particles([3])
+        assert _run_lines(s, 5) == ["run 5 pre yes post no"]
+        s.commands("timestep 1e-7")
+        assert _run_lines(s, 5) == ["run 5 pre yes post no"]
+
+
+def test_a_lasting_ramp_runs_without_setups_and_stays_on_its_line(tmp_path):
+    """With a rebuild bound, a linear ramp's plan lasts over its runs: after the first, they
+    go on 'pre no' (no setup), the radius at each run's end is on the line from start to end
+    as with a plan per run, and a setup that something else asks for in between (a restart
+    written, a particle created) makes a new plan from the radius reached, not a growth that
+    compounds (fix adapt takes the radius of every setup as its reference)."""
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.command("neighbor 1e-5 bin")
+        s.create_particles([1], [[0, 0, 0]], radius=[0.001], mass=[1e-5])
+        dt = s.timestep
+        s.start_growth([1], [0.0011], 100 * dt, rebuild_after=1e-5)
+        lines = [_run_lines(s, 10) for _ in range(3)]
+        assert lines[0] == ["run 10 pre yes post no"]
+        assert lines[1] == lines[2] == ["run 10 pre no post no"]
+        assert s.particles().radius[0] == pytest.approx(0.00103, rel=1e-9)
+        s.write_restart(tmp_path / "mid.restart")       # a 'run 0' setup of its own
+        s.run(20)
+        assert s.particles().radius[0] == pytest.approx(0.00105, rel=1e-9)
+        s.create_particles([2], [[0.005, 0, 0]], radius=[0.001], mass=[1e-5])
+        assert _run_lines(s, 20) == ["run 20 pre yes post no"]
+        assert s.particles().radius[0] == pytest.approx(0.00107, rel=1e-9)
+        s.run(40)
+        assert s.particles().radius[0] == 0.0011 and not s.ramp.active
+        # 1 um of growth a step against a bound of 10 um: a build asked for when 8 um have
+        # grown (two steps' margin), every 9 steps, the count starting again at each setup
+        assert 9 <= s.ramp.rebuilds_asked() <= 12
+        assert _run_lines(s, 5) == ["run 5 pre yes post no"]     # (the ramp's fixes removed)
+
+
+@pytest.mark.parametrize("bound, touching", [(1e-5 / 8, True), (1.0, False)])
+def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, touching):
+    """Two spheres 50 um apart, the skin 10 um: the pair is not in the neighbour list, and a
+    radius grown by fix adapt never makes LAMMPS build it again (docs/lammps-pitfalls.md 15).
+    The first grows by 100 um in 200 steps, in runs that do not set up: with the plugin's
+    bound (an eighth of the skin) the lists are built as it grows, the contact is found and
+    pushes the other sphere away (by 20 um, 125 to 200 steps in); with a bound that is never
+    reached, it stays where it was, untouched - the bound is what finds the contact."""
+    with LammpsEngine(None) as s:
+        s.commands(SETUP)
+        s.command("neighbor 1e-5 bin")
+        s.command("neigh_modify delay 0 every 1 check yes")
+        s.create_particles([1, 2], [[-0.001025, 0, 0], [0.001025, 0, 0]],
+                           radius=[0.001, 0.001], mass=[1e-5, 1e-5])
+        s.start_growth([1], [0.0011], 200 * s.timestep, rebuild_after=bound)
+        for _ in range(4):
+            s.run(50)
+        p = s.particles()
+        assert p.radius[0] == 0.0011
+        assert bool(p.position[1, 0] > 0.001025 + 10e-6 and p.velocity[1, 0] > 0.0) is touching
+        assert bool(p.position[1, 0] == 0.001025) is not touching
+
+
 def test_lost_atom_and_bad_command_raise_one_line_naming_the_template(tmp_path):
     (tmp_path / "bad.lmp").write_text("# a template with a typo on line 2\nfix_typo 1 2\n")
     with LammpsEngine(None) as s:

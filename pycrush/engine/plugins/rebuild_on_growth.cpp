@@ -1,0 +1,135 @@
+// fix ID GROUP rebuild/on/growth BOUND
+//
+// Asks LAMMPS for a neighbour-list build at the next step once a radius of GROUP has grown
+// so far since the last build that one more step's growth would take it past BOUND [m].
+// LAMMPS rebuilds its lists when a particle has moved half the skin, never because a radius
+// grew (fix adapt changes radii; the distance check watches positions only), so without
+// this fix every run of a growth ramp had to start with a full setup ('run ... pre yes',
+// whose build is what bounds the growth) and stay below a growth per run. With it, the runs
+// of a ramp go on 'pre no' and the lists are rebuilt when the growth asks for it; a build
+// for any other reason (a particle moved half the skin) starts the count again.
+// `fix_modify ID bound B` sets BOUND; B = 0: the fix does nothing (no ramp running).
+//
+// The radii at the last build are kept by local atom index: LAMMPS exchanges and sorts
+// atoms only at a build, so between two builds an atom keeps its index. Every rank takes
+// the same decision (the largest growth over all ranks).
+//
+// pycrush builds this file at first use against the headers of the installed LAMMPS
+// (pycrush/engine/lammps_plugins.py); plugin_record.h declares what the wheel's headers lack.
+// License: MIT, as pycrush; loaded into LAMMPS, the combined program is under LAMMPS' GPL.
+
+#include <mpi.h>
+
+#include <cstring>
+
+#include "atom.h"
+#include "error.h"
+#include "fix.h"
+#include "lammps.h"
+#include "memory.h"
+#include "update.h"
+#include "utils.h"
+#include "plugin_record.h"
+
+using namespace LAMMPS_NS;
+using namespace FixConst;
+
+namespace {
+
+class FixRebuildOnGrowth : public Fix {
+ public:
+  FixRebuildOnGrowth(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
+  {
+    if (narg != 4) error->all(FLERR, "fix rebuild/on/growth: BOUND expected after the style");
+    bound = utils::numeric(FLERR, arg[3], false, lmp);
+    if (bound < 0.0) error->all(FLERR, "fix rebuild/on/growth: BOUND must be >= 0");
+    if (!atom->radius_flag) error->all(FLERR, "fix rebuild/on/growth needs per-atom radii");
+    force_reneighbor = 1;       // Neighbor::decide() asks this fix at every step
+    next_reneighbor = -1;
+    scalar_flag = 1;            // builds this fix has asked for so far
+    extscalar = 0;
+    global_freq = 1;
+  }
+
+  ~FixRebuildOnGrowth() override
+  {
+    memory->destroy(r_build);
+    memory->destroy(r_prev);
+  }
+
+  int setmask() override { return POST_NEIGHBOR | END_OF_STEP; }
+
+  void setup_post_neighbor() override { post_neighbor(); }
+
+  void post_neighbor() override
+  {
+    const int nlocal = atom->nlocal;
+    if (nlocal > nmax) {
+      nmax = atom->nmax;
+      memory->destroy(r_build);
+      memory->destroy(r_prev);
+      memory->create(r_build, nmax, "rebuild/on/growth:r_build");
+      memory->create(r_prev, nmax, "rebuild/on/growth:r_prev");
+    }
+    const double *radius = atom->radius;
+    for (int i = 0; i < nlocal; i++) r_build[i] = r_prev[i] = radius[i];
+    ncaptured = nlocal;
+  }
+
+  void end_of_step() override
+  {
+    if (bound <= 0.0) return;
+    const double *radius = atom->radius;
+    const int *mask = atom->mask;
+    const int nlocal = atom->nlocal;
+    if (nlocal != ncaptured)
+      error->one(FLERR, "fix rebuild/on/growth: atoms changed without a neighbour build");
+    double local[2] = {0.0, 0.0}, all[2];    // growth since the build, in the last step
+    for (int i = 0; i < nlocal; i++) {
+      if (!(mask[i] & groupbit)) continue;
+      const double grown = radius[i] - r_build[i], step = radius[i] - r_prev[i];
+      if (grown > local[0]) local[0] = grown;
+      if (step > local[1]) local[1] = step;
+      r_prev[i] = radius[i];
+    }
+    MPI_Allreduce(local, all, 2, MPI_DOUBLE, MPI_MAX, world);
+    // the next step grows about as much as this one (a linear ramp: exactly); a margin of
+    // one more such step keeps a slightly faster next step below BOUND too
+    if (all[0] + 2.0 * all[1] > bound) {
+      next_reneighbor = update->ntimestep + 1;
+      nforced++;
+    }
+  }
+
+  int modify_param(int narg, char **arg) override
+  {
+    if (strcmp(arg[0], "bound") != 0) return 0;
+    if (narg < 2) error->all(FLERR, "fix_modify rebuild/on/growth: bound BOUND expected");
+    const double value = utils::numeric(FLERR, arg[1], false, lmp);
+    if (value < 0.0) error->all(FLERR, "fix_modify rebuild/on/growth: BOUND must be >= 0");
+    bound = value;
+    return 2;
+  }
+
+  double compute_scalar() override { return static_cast<double>(nforced); }
+
+ private:
+  double bound = 0.0;
+  double *r_build = nullptr, *r_prev = nullptr;
+  int nmax = 0, ncaptured = 0;
+  long nforced = 0;
+};
+
+void *creator(void *lmp, int narg, char **arg)
+{
+  return new FixRebuildOnGrowth(static_cast<LAMMPS *>(lmp), narg, arg);
+}
+
+}    // namespace
+
+extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
+{
+  pycrush_plugin::register_style(lmp, handle, regfunc, "fix", "rebuild/on/growth",
+                                 "pycrush: a neighbour-list build when radii have grown by a "
+                                 "bound since the last one", &creator);
+}
