@@ -1,4 +1,4 @@
-"""Creating, changing and deleting particles in LAMMPS.
+"""Creating, changing and deleting particles in LAMMPS, and re-cutting the ranks after it.
 
 Part of :class:`pycrush.engine.lammps.LammpsEngine` (a mixin). Every rank passes the same
 arrays; each sets what it owns.
@@ -90,3 +90,20 @@ class LammpsAtoms:
         self.freeze.walls.forget(ids)     # (a frozen parent's kept wall contacts go with it)
         self._dirty = self._topology_changed = self._rebalance_due = True
 
+    def _rebalance(self) -> None:
+        """Fragments replace grains where the specimen crushes, so the rank that holds that
+        region fills up (at 29,000 particles on 2 ranks one held 16,087, 1.10 x the mean;
+        re-cutting gained 2.5 % in throughput there, docs/paper-scale.md). After particles were created or deleted, the
+        counts are compared here (one small allgather) and LAMMPS' own ``balance`` shifts the
+        cuts only where the imbalance exceeds the threshold (so the log gets its lines only
+        then); the run that follows sets up again, as after any change of atoms."""
+        if not self._rebalance_due or self.nprocs == 1 or self.balance <= 0.0:
+            return
+        self._rebalance_due = False
+        counts = self.allgather(self._nlocal())
+        if max(counts) <= self.balance * sum(counts) / len(counts):
+            return
+        stop = max(1.0, 1.0 + 0.5 * (self.balance - 1.0))
+        self.command(f"balance {self.balance:g} shift xyz 10 {stop:g}")
+        self.rebalances += 1
+        self._dirty = True
