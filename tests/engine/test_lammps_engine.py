@@ -157,20 +157,21 @@ def test_a_lasting_ramp_runs_without_setups_and_stays_on_its_line(tmp_path):
         assert s.particles().radius[0] == pytest.approx(0.00107, rel=1e-9)
         s.run(40)
         assert s.particles().radius[0] == 0.0011 and not s.ramp.active
-        # 1 um of growth a step against a bound of 10 um: a build asked for when 8 um have
-        # grown (two steps' margin), every 9 steps, the count starting again at each setup
-        assert 9 <= s.ramp.rebuilds_asked() <= 12
+        # 1 um of growth a step, half the skin 5 um: a build asked for when 3 um have grown
+        # since the last (two steps' margin), every 4 steps, the count starting again at
+        # each setup (the bound of 10 um is never the first to be reached)
+        assert 22 <= s.ramp.rebuilds_asked() <= 26
         assert _run_lines(s, 5) == ["run 5 pre yes post no"]     # (the ramp's fixes removed)
 
 
-@pytest.mark.parametrize("bound, touching", [(1e-5 / 8, True), (1.0, False)])
-def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, touching):
+@pytest.mark.parametrize("bound, runs, touching", [(1e-5 / 8, 4, True), (0.0, 1, False)])
+def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, runs, touching):
     """Two spheres 50 um apart, the skin 10 um: the pair is not in the neighbour list, and a
     radius grown by fix adapt never makes LAMMPS build it again (docs/lammps-pitfalls.md 15).
-    The first grows by 100 um in 200 steps, in runs that do not set up: with the plugin's
-    bound (an eighth of the skin) the lists are built as it grows, the contact is found and
-    pushes the other sphere away (by 20 um, 125 to 200 steps in); with a bound that is never
-    reached, it stays where it was, untouched - the bound is what finds the contact."""
+    The first grows by 100 um in 200 steps. With the plugin (a bound given), in four runs
+    that do not set up, the lists are built as it grows, the contact is found and pushes the
+    other sphere away (by 20 um, 125 to 200 steps in); without it, in one run (one build, at
+    its start), the other stays where it was, untouched: the plugin is what finds it."""
     with LammpsEngine(None) as s:
         s.commands(SETUP)
         s.command("neighbor 1e-5 bin")
@@ -178,8 +179,8 @@ def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, touching):
         s.create_particles([1, 2], [[-0.001025, 0, 0], [0.001025, 0, 0]],
                            radius=[0.001, 0.001], mass=[1e-5, 1e-5])
         s.start_growth([1], [0.0011], 200 * s.timestep, rebuild_after=bound)
-        for _ in range(4):
-            s.run(50)
+        for _ in range(runs):
+            s.run(200 // runs)
         p = s.particles()
         assert p.radius[0] == 0.0011
         assert bool(p.position[1, 0] > 0.001025 + 10e-6 and p.velocity[1, 0] > 0.0) is touching

@@ -1,18 +1,21 @@
 // fix ID GROUP rebuild/on/growth BOUND
 //
-// Asks LAMMPS for a neighbour-list build at the next step once a radius of GROUP has grown
-// so far since the last build that one more step's growth would take it past BOUND [m].
-// LAMMPS rebuilds its lists when a particle has moved half the skin, never because a radius
-// grew (fix adapt changes radii; the distance check watches positions only), so without
-// this fix every run of a growth ramp had to start with a full setup ('run ... pre yes',
-// whose build is what bounds the growth) and stay below a growth per run. With it, the runs
-// of a ramp go on 'pre no' and the lists are rebuilt when the growth asks for it; a build
-// for any other reason (a particle moved half the skin) starts the count again.
+// Asks LAMMPS for a neighbour-list build at the next step when, since the last build, an
+// atom of GROUP has moved plus grown so far that one more step could take it past half the
+// skin, or a radius has grown so far that one more step could take it past BOUND [m].
+// LAMMPS rebuilds its lists when an atom has moved half the skin, never because a radius
+// grew (fix adapt changes radii; the distance check watches positions only), yet a pair
+// left out of the list at a build is sure to stay out of contact only while the two atoms'
+// moves plus growths stay within the skin: each within half of it. Without this fix every
+// run of a growth ramp had to start with a full setup ('run ... pre yes', whose build
+// bounded what the run could miss) and stay below a growth per run; with it, the runs of a
+// ramp go on 'pre no' and no contact is missed (tests/engine/test_lammps_engine.py,
+// docs/lammps-pitfalls.md 30).
 // `fix_modify ID bound B` sets BOUND; B = 0: the fix does nothing (no ramp running).
 //
-// The radii at the last build are kept by local atom index: LAMMPS exchanges and sorts
-// atoms only at a build, so between two builds an atom keeps its index. Every rank takes
-// the same decision (the largest growth over all ranks).
+// The positions and radii at the last build are kept by local atom index: LAMMPS exchanges
+// and sorts atoms only at a build, so between two builds an atom keeps its index. Every
+// rank takes the same decision (the largest values over all ranks).
 //
 // pycrush builds this file at first use against the headers of the installed LAMMPS
 // (pycrush/engine/lammps_plugins.py); plugin_record.h declares what the wheel's headers lack.
@@ -20,6 +23,7 @@
 
 #include <mpi.h>
 
+#include <cmath>
 #include <cstring>
 
 #include "atom.h"
@@ -27,6 +31,7 @@
 #include "fix.h"
 #include "lammps.h"
 #include "memory.h"
+#include "neighbor.h"
 #include "update.h"
 #include "utils.h"
 #include "plugin_record.h"
@@ -53,8 +58,10 @@ class FixRebuildOnGrowth : public Fix {
 
   ~FixRebuildOnGrowth() override
   {
+    memory->destroy(x_build);
     memory->destroy(r_build);
     memory->destroy(r_prev);
+    memory->destroy(e_prev);
   }
 
   int setmask() override { return POST_NEIGHBOR | END_OF_STEP; }
@@ -66,13 +73,24 @@ class FixRebuildOnGrowth : public Fix {
     const int nlocal = atom->nlocal;
     if (nlocal > nmax) {
       nmax = atom->nmax;
+      memory->destroy(x_build);
       memory->destroy(r_build);
       memory->destroy(r_prev);
+      memory->destroy(e_prev);
+      memory->create(x_build, nmax, 3, "rebuild/on/growth:x_build");
       memory->create(r_build, nmax, "rebuild/on/growth:r_build");
       memory->create(r_prev, nmax, "rebuild/on/growth:r_prev");
+      memory->create(e_prev, nmax, "rebuild/on/growth:e_prev");
     }
     const double *radius = atom->radius;
-    for (int i = 0; i < nlocal; i++) r_build[i] = r_prev[i] = radius[i];
+    double **x = atom->x;
+    for (int i = 0; i < nlocal; i++) {
+      r_build[i] = r_prev[i] = radius[i];
+      x_build[i][0] = x[i][0];
+      x_build[i][1] = x[i][1];
+      x_build[i][2] = x[i][2];
+      e_prev[i] = 0.0;
+    }
     ncaptured = nlocal;
   }
 
@@ -80,22 +98,31 @@ class FixRebuildOnGrowth : public Fix {
   {
     if (bound <= 0.0) return;
     const double *radius = atom->radius;
+    double **x = atom->x;
     const int *mask = atom->mask;
     const int nlocal = atom->nlocal;
     if (nlocal != ncaptured)
       error->one(FLERR, "fix rebuild/on/growth: atoms changed without a neighbour build");
-    double local[2] = {0.0, 0.0}, all[2];    // growth since the build, in the last step
+    // largest: growth since the build, growth in the last step, move + growth since the
+    // build, its change in the last step
+    double local[4] = {0.0, 0.0, 0.0, 0.0}, all[4];
     for (int i = 0; i < nlocal; i++) {
       if (!(mask[i] & groupbit)) continue;
       const double grown = radius[i] - r_build[i], step = radius[i] - r_prev[i];
+      const double dx = x[i][0] - x_build[i][0], dy = x[i][1] - x_build[i][1],
+                   dz = x[i][2] - x_build[i][2];
+      const double e = sqrt(dx * dx + dy * dy + dz * dz) + (grown > 0.0 ? grown : 0.0);
       if (grown > local[0]) local[0] = grown;
       if (step > local[1]) local[1] = step;
+      if (e > local[2]) local[2] = e;
+      if (e - e_prev[i] > local[3]) local[3] = e - e_prev[i];
       r_prev[i] = radius[i];
+      e_prev[i] = e;
     }
-    MPI_Allreduce(local, all, 2, MPI_DOUBLE, MPI_MAX, world);
-    // the next step grows about as much as this one (a linear ramp: exactly); a margin of
-    // one more such step keeps a slightly faster next step below BOUND too
-    if (all[0] + 2.0 * all[1] > bound) {
+    MPI_Allreduce(local, all, 4, MPI_DOUBLE, MPI_MAX, world);
+    // the next step changes about as much as this one did (a linear ramp grows exactly as
+    // much); a margin of one more such step keeps a slightly faster next step inside too
+    if (all[0] + 2.0 * all[1] > bound || all[2] + 2.0 * all[3] > 0.5 * neighbor->skin) {
       next_reneighbor = update->ntimestep + 1;
       nforced++;
     }
@@ -115,7 +142,8 @@ class FixRebuildOnGrowth : public Fix {
 
  private:
   double bound = 0.0;
-  double *r_build = nullptr, *r_prev = nullptr;
+  double **x_build = nullptr;
+  double *r_build = nullptr, *r_prev = nullptr, *e_prev = nullptr;
   int nmax = 0, ncaptured = 0;
   long nforced = 0;
 };
