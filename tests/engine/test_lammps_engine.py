@@ -187,6 +187,35 @@ def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, runs, touchin
         assert bool(p.position[1, 0] == 0.001025) is not touching
 
 
+def test_runs_without_setups_are_one_run_to_the_bit_and_a_setup_is_not():
+    """What the holds' runs rely on: runs that do not set up continue exactly as one run
+    (a lasting ramp growing a sphere into its neighbour, its lists rebuilt by the plugin,
+    mass and spin writes between the runs that leave the values as they are), while a
+    setup between them changes the trajectory (it evaluates the forces again, with the
+    velocities of the full step: docs/lammps-pitfalls.md 30)."""
+    def trial(runs, setups=False):
+        with LammpsEngine(None) as s:
+            s.commands(SETUP)
+            s.command("neighbor 1e-5 bin")
+            s.command("neigh_modify delay 0 every 1 check yes")
+            s.create_particles([1, 2], [[-0.001025, 0, 0], [0.001025, 0, 0.0002]],
+                               radius=[0.001, 0.001], mass=[1e-5, 1e-5])
+            s.set_per_atom([2], velocity=[[-0.3, 0.1, 0]])
+            s.start_growth([1], [0.0011], 200 * s.timestep, rebuild_after=1.25e-6)
+            for _ in range(runs):
+                s.run(200 // runs)          # (the ramp ends with the last run: it then
+                p = s.particles()               # sets the exact final radius, a setup)
+                s.set_per_atom(p.id, mass=p.mass, omega=p.omega)
+                if setups:
+                    s.mark_dirty()
+            p = s.particles()
+            return np.concatenate([p.position.ravel(), p.velocity.ravel(), p.omega.ravel()])
+    one = trial(1)
+    assert np.abs(one[6:9]).max() > 0.1                     # (they met: sphere 2 bounced)
+    assert np.array_equal(trial(4), one) and np.array_equal(trial(10), one)
+    assert not np.array_equal(trial(4, setups=True), one)
+
+
 def test_lost_atom_and_bad_command_raise_one_line_naming_the_template(tmp_path):
     (tmp_path / "bad.lmp").write_text("# a template with a typo on line 2\nfix_typo 1 2\n")
     with LammpsEngine(None) as s:
