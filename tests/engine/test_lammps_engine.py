@@ -157,10 +157,10 @@ def test_a_lasting_ramp_runs_without_setups_and_stays_on_its_line(tmp_path):
         assert s.particles().radius[0] == pytest.approx(0.00107, rel=1e-9)
         s.run(40)
         assert s.particles().radius[0] == 0.0011 and not s.ramp.active
-        # 1 um of growth a step, half the skin 5 um: a build asked for when 3 um have grown
-        # since the last (two steps' margin), every 4 steps, the count starting again at
-        # each setup (the bound of 10 um is never the first to be reached)
-        assert 22 <= s.ramp.rebuilds_asked() <= 26
+        # 1 um of growth a step, half the skin 5 um: a build at the step whose growth would
+        # pass 5 um since the last one, every 5 steps of the 100, the count starting again
+        # at each setup (the bound of 10 um is never the first to be reached)
+        assert 19 <= s.ramp.rebuilds_asked() <= 22
         assert _run_lines(s, 5) == ["run 5 pre yes post no"]     # (the ramp's fixes removed)
 
 

@@ -1,8 +1,7 @@
 // fix ID GROUP rebuild/on/growth BOUND
 //
-// Asks LAMMPS for a neighbour-list build at the next step when, since the last build, an
-// atom of GROUP has moved plus grown so far that one more step could take it past half the
-// skin, or a radius has grown so far that one more step could take it past BOUND [m].
+// Has LAMMPS build its neighbour lists at the step where, since the last build, an atom of
+// GROUP would have moved plus grown past half the skin, or grown past BOUND [m].
 // LAMMPS rebuilds its lists when an atom has moved half the skin, never because a radius
 // grew (fix adapt changes radii; the distance check watches positions only), yet a pair
 // left out of the list at a build is sure to stay out of contact only while the two atoms'
@@ -61,10 +60,14 @@ class FixRebuildOnGrowth : public Fix {
     memory->destroy(x_build);
     memory->destroy(r_build);
     memory->destroy(r_prev);
-    memory->destroy(e_prev);
   }
 
-  int setmask() override { return POST_NEIGHBOR | END_OF_STEP; }
+  // After the step's move and before LAMMPS decides on a build (post_integrate comes
+  // between the two): a build at this very step where this step's growth (fix adapt grows
+  // radii later in the step, at pre_force; as much as in the last step: a linear ramp grows
+  // exactly that) would take a radius past BOUND, or an atom's move plus growth past half
+  // the skin. LAMMPS' own check (the move past half the skin) stays as it is.
+  int setmask() override { return POST_NEIGHBOR | POST_INTEGRATE; }
 
   void setup_post_neighbor() override { post_neighbor(); }
 
@@ -76,11 +79,9 @@ class FixRebuildOnGrowth : public Fix {
       memory->destroy(x_build);
       memory->destroy(r_build);
       memory->destroy(r_prev);
-      memory->destroy(e_prev);
       memory->create(x_build, nmax, 3, "rebuild/on/growth:x_build");
       memory->create(r_build, nmax, "rebuild/on/growth:r_build");
       memory->create(r_prev, nmax, "rebuild/on/growth:r_prev");
-      memory->create(e_prev, nmax, "rebuild/on/growth:e_prev");
     }
     const double *radius = atom->radius;
     double **x = atom->x;
@@ -89,12 +90,11 @@ class FixRebuildOnGrowth : public Fix {
       x_build[i][0] = x[i][0];
       x_build[i][1] = x[i][1];
       x_build[i][2] = x[i][2];
-      e_prev[i] = 0.0;
     }
     ncaptured = nlocal;
   }
 
-  void end_of_step() override
+  void post_integrate() override
   {
     if (bound <= 0.0) return;
     const double *radius = atom->radius;
@@ -103,27 +103,23 @@ class FixRebuildOnGrowth : public Fix {
     const int nlocal = atom->nlocal;
     if (nlocal != ncaptured)
       error->one(FLERR, "fix rebuild/on/growth: atoms changed without a neighbour build");
-    // largest: growth since the build, growth in the last step, move + growth since the
-    // build, its change in the last step
-    double local[4] = {0.0, 0.0, 0.0, 0.0}, all[4];
+    // largest over the atoms, by the end of this step: growth since the build; move plus
+    // growth since the build
+    double local[2] = {0.0, 0.0}, all[2];
     for (int i = 0; i < nlocal; i++) {
       if (!(mask[i] & groupbit)) continue;
-      const double grown = radius[i] - r_build[i], step = radius[i] - r_prev[i];
+      const double step = radius[i] - r_prev[i];
+      const double grown = radius[i] - r_build[i] + (step > 0.0 ? step : 0.0);
       const double dx = x[i][0] - x_build[i][0], dy = x[i][1] - x_build[i][1],
                    dz = x[i][2] - x_build[i][2];
       const double e = sqrt(dx * dx + dy * dy + dz * dz) + (grown > 0.0 ? grown : 0.0);
       if (grown > local[0]) local[0] = grown;
-      if (step > local[1]) local[1] = step;
-      if (e > local[2]) local[2] = e;
-      if (e - e_prev[i] > local[3]) local[3] = e - e_prev[i];
+      if (e > local[1]) local[1] = e;
       r_prev[i] = radius[i];
-      e_prev[i] = e;
     }
-    MPI_Allreduce(local, all, 4, MPI_DOUBLE, MPI_MAX, world);
-    // the next step changes about as much as this one did (a linear ramp grows exactly as
-    // much); a margin of one more such step keeps a slightly faster next step inside too
-    if (all[0] + 2.0 * all[1] > bound || all[2] + 2.0 * all[3] > 0.5 * neighbor->skin) {
-      next_reneighbor = update->ntimestep + 1;
+    MPI_Allreduce(local, all, 2, MPI_DOUBLE, MPI_MAX, world);
+    if (all[0] > bound || all[1] > 0.5 * neighbor->skin) {
+      next_reneighbor = update->ntimestep;      // Neighbor::decide(), next in this step
       nforced++;
     }
   }
@@ -143,7 +139,7 @@ class FixRebuildOnGrowth : public Fix {
  private:
   double bound = 0.0;
   double **x_build = nullptr;
-  double *r_build = nullptr, *r_prev = nullptr, *e_prev = nullptr;
+  double *r_build = nullptr, *r_prev = nullptr;
   int nmax = 0, ncaptured = 0;
   long nforced = 0;
 };
