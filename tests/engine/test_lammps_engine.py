@@ -164,6 +164,16 @@ def test_a_lasting_ramp_runs_without_setups_and_stays_on_its_line(tmp_path):
         assert _run_lines(s, 5) == ["run 5 pre yes post no"]     # (the ramp's fixes removed)
 
 
+def _two_spheres_50um_apart(s, off_axis: float = 0.0) -> None:
+    """Spheres 1 and 2 (radius 1 mm) with a 50 um gap along x (sphere 2 shifted by
+    ``off_axis`` in z), a 10 um skin checked every step."""
+    s.commands(SETUP)
+    s.command("neighbor 1e-5 bin")
+    s.command("neigh_modify delay 0 every 1 check yes")
+    s.create_particles([1, 2], [[-0.001025, 0, 0], [0.001025, 0, off_axis]],
+                       radius=[0.001, 0.001], mass=[1e-5, 1e-5])
+
+
 @pytest.mark.parametrize("bound, runs, touching", [(1e-5 / 8, 4, True), (0.0, 1, False)])
 def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, runs, touching):
     """Two spheres 50 um apart, the skin 10 um: the pair is not in the neighbour list, and a
@@ -173,11 +183,7 @@ def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, runs, touchin
     other sphere away (by 20 um, 125 to 200 steps in); without it, in one run (one build, at
     its start), the other stays where it was, untouched: the plugin is what finds it."""
     with LammpsEngine(None) as s:
-        s.commands(SETUP)
-        s.command("neighbor 1e-5 bin")
-        s.command("neigh_modify delay 0 every 1 check yes")
-        s.create_particles([1, 2], [[-0.001025, 0, 0], [0.001025, 0, 0]],
-                           radius=[0.001, 0.001], mass=[1e-5, 1e-5])
+        _two_spheres_50um_apart(s)
         s.start_growth([1], [0.0011], 200 * s.timestep, rebuild_after=bound)
         for _ in range(runs):
             s.run(200 // runs)
@@ -195,11 +201,7 @@ def test_runs_without_setups_are_one_run_to_the_bit_and_a_setup_is_not():
     velocities of the full step: docs/lammps-pitfalls.md 30)."""
     def trial(runs, setups=False):
         with LammpsEngine(None) as s:
-            s.commands(SETUP)
-            s.command("neighbor 1e-5 bin")
-            s.command("neigh_modify delay 0 every 1 check yes")
-            s.create_particles([1, 2], [[-0.001025, 0, 0], [0.001025, 0, 0.0002]],
-                               radius=[0.001, 0.001], mass=[1e-5, 1e-5])
+            _two_spheres_50um_apart(s, off_axis=0.0002)
             s.set_per_atom([2], velocity=[[-0.3, 0.1, 0]])
             s.start_growth([1], [0.0011], 200 * s.timestep, rebuild_after=1.25e-6)
             for _ in range(runs):
