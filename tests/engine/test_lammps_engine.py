@@ -193,6 +193,28 @@ def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, runs, touchin
         assert bool(p.position[1, 0] == 0.001025) is not touching
 
 
+def test_without_a_compiler_a_ramp_sets_up_every_run_with_one_warning(tmp_path, monkeypatch,
+                                                                      capsys):
+    """The rebuild plugin not built yet and no compiler: the ramp plans every run again
+    (each 'pre yes', its build bounding the growth as before the plugin), on the same line,
+    and one line on stderr says so, once per process."""
+    import pycrush.engine.lammps_plugins as plugins
+    import pycrush.engine.lammps_read as reading
+    monkeypatch.setenv("PYCRUSH_PLUGIN_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("CXX", "no-such-compiler-pycrush")
+    monkeypatch.setattr(reading, "_WARNED", set())
+    monkeypatch.setattr(plugins, "_LOADED", {})   # as in a process that never loaded it
+    for _ in range(2):
+        with LammpsEngine(None) as s:
+            s.commands(SETUP)
+            s.create_particles([1], [[0, 0, 0]], radius=[0.001], mass=[1e-5])
+            s.start_growth([1], [0.0011], 100 * s.timestep, rebuild_after=1e-5)
+            assert [_run_lines(s, 25) for _ in range(2)] == [["run 25 pre yes post no"]] * 2
+            assert s.particles().radius[0] == pytest.approx(0.00105, rel=1e-9)
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "warning" in err[0] and "sets up" in err[0]
+
+
 def test_runs_without_setups_are_one_run_to_the_bit_and_a_setup_is_not():
     """What the holds' runs rely on: runs that do not set up continue exactly as one run
     (a lasting ramp growing a sphere into its neighbour, its lists rebuilt by the plugin,
