@@ -14,8 +14,10 @@ and a ratio gathered into Python every 10 steps was 90 % of a paper-scale run):
   Growing radii never trigger a neighbour-list rebuild by themselves. With a rebuild
   bound (``rebuild_after``, the caller's growth per run) and the pycrush plugin ``fix
   rebuild/on/growth``, a linear ramp's plan lasts over the runs that follow, `pre no`, as
-  one run would go on, and the plugin asks for a build whenever a radius has grown by the
-  bound since the last one; the plan is made again from the radii of the moment at every
+  one run would go on, and the plugin has LAMMPS build the lists at the step where a radius
+  would grow past the bound, or a particle's move plus growth past half the skin, since the
+  last build (docs/lammps-pitfalls.md 30); the plan is made again from the radii of the
+  moment at every
   setup that something else asks for (atoms or radii changed, a fix defined). Without the
   plugin (no compiler), along other profiles, or where the rates had to be binned, each
   run starts with ``pre yes`` (a full neighbour build) and the caller keeps the growth of
