@@ -32,6 +32,19 @@ def jitter_seed(request):
     return request.param
 
 
+@pytest.fixture
+def no_compiler(tmp_path, monkeypatch):
+    """A process that has built and loaded no pycrush plugin and has no C++ compiler: an
+    empty plugin cache, CXX a compiler that does not exist, the once-per-process warnings
+    not yet given."""
+    import pycrush.engine.lammps_plugins as plugins
+    import pycrush.engine.lammps_read as reading
+    monkeypatch.setenv("PYCRUSH_PLUGIN_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("CXX", "no-such-compiler-pycrush")
+    monkeypatch.setattr(reading, "_WARNED", set())
+    monkeypatch.setattr(plugins, "_LOADED", {})   # as in a process that never loaded one
+
+
 @pytest.fixture(scope="session")
 def tiny_config_path():
     return DATA / "tiny.toml"

@@ -149,15 +149,9 @@ def test_without_a_compiler_the_freeze_is_a_one_line_error(tmp_path, monkeypatch
 
 
 
-def test_without_a_compiler_holds_move_everything_with_one_warning(tmp_path, monkeypatch, capsys):
+def test_without_a_compiler_holds_move_everything_with_one_warning(no_compiler, capsys):
     """The region hold's plugin not built yet and no compiler: can_freeze() is False (the
     hold then moves the whole specimen) and one line on stderr says why, once per process."""
-    import pycrush.engine.lammps_plugins as plugins
-    import pycrush.engine.lammps_read as reading
-    monkeypatch.setenv("PYCRUSH_PLUGIN_DIR", str(tmp_path / "empty"))
-    monkeypatch.setenv("CXX", "no-such-compiler-pycrush")
-    monkeypatch.setattr(reading, "_WARNED", set())
-    monkeypatch.setattr(plugins, "_LOADED", {})   # as in a process that never loaded it
     for _ in range(2):
         with LammpsEngine(None) as e:
             assert e.can_freeze() is False and e.can_freeze() is False

@@ -193,17 +193,10 @@ def test_a_lasting_ramp_finds_the_contacts_its_growth_makes(bound, runs, touchin
         assert bool(p.position[1, 0] == 0.001025) is not touching
 
 
-def test_without_a_compiler_a_ramp_sets_up_every_run_with_one_warning(tmp_path, monkeypatch,
-                                                                      capsys):
+def test_without_a_compiler_a_ramp_sets_up_every_run_with_one_warning(no_compiler, capsys):
     """The rebuild plugin not built yet and no compiler: the ramp plans every run again
     (each 'pre yes', its build bounding the growth as before the plugin), on the same line,
     and one line on stderr says so, once per process."""
-    import pycrush.engine.lammps_plugins as plugins
-    import pycrush.engine.lammps_read as reading
-    monkeypatch.setenv("PYCRUSH_PLUGIN_DIR", str(tmp_path / "empty"))
-    monkeypatch.setenv("CXX", "no-such-compiler-pycrush")
-    monkeypatch.setattr(reading, "_WARNED", set())
-    monkeypatch.setattr(plugins, "_LOADED", {})   # as in a process that never loaded it
     for _ in range(2):
         with LammpsEngine(None) as s:
             s.commands(SETUP)
