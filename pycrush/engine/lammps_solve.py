@@ -47,10 +47,25 @@ REBUILD_STYLE = "rebuild/on/growth"
 MAX_RAMP_GROUPS = 12      # LAMMPS has 32 groups; the templates and pycrush use a few
 
 
+def id_ranges(ids) -> list[str]:
+    """The distinct ``ids`` as LAMMPS id arguments: runs of consecutive ids as ``A:B``, single
+    ones as they are, in increasing order."""
+    ids = np.unique(np.asarray(ids, np.int64))
+    if not len(ids):
+        return []
+    cut = np.flatnonzero(np.diff(ids) != 1) + 1
+    first, last = ids[np.r_[0, cut]], ids[np.r_[cut, len(ids)] - 1]
+    return [str(a) if a == b else f"{a}:{b}" for a, b in zip(first.tolist(), last.tolist())]
+
+
 def id_group_commands(name: str, ids) -> list[str]:
-    """``group NAME id ...`` in lines of at most 500 ids (LAMMPS line length)."""
-    ids = [int(i) for i in ids]
-    return [f"group {name} id {' '.join(map(str, ids[k:k + 500]))}" for k in range(0, len(ids), 500)]
+    """``group NAME id ...`` in lines of at most 500 arguments (LAMMPS line length), runs of
+    consecutive ids as ranges: LAMMPS compares every argument with every local atom, so a
+    group of a few thousand ids cost 5-10 ms a command at 13,000 particles (a region hold's
+    moving set, given again each time it grows, was 6 % of a region continuation's wall
+    time); a batch's fragments have consecutive ids."""
+    args = id_ranges(ids)
+    return [f"group {name} id {' '.join(args[k:k + 500])}" for k in range(0, len(args), 500)]
 
 
 def ramp_classes(rate: np.ndarray, span: np.ndarray, max_groups: int = MAX_RAMP_GROUPS):

@@ -369,3 +369,25 @@ def test_two_ranks_rebalance_after_particles_are_created(tmp_path):
     assert max(a, b) <= 21 and rebalances == 1
     a, b, rebalances, seen, left = out[0.0]
     assert sorted((a, b)) == [0, 40] and rebalances == 0 and seen == 40
+
+
+def test_a_group_from_id_ranges_holds_exactly_the_ids_given():
+    """``id_group_commands`` gives runs of ids as ranges: LAMMPS' group of them is the set
+    given, no atom more, none less (scattered ids, runs, duplicates, over 500 arguments)."""
+    from pycrush.engine.lammps_solve import id_group_commands
+    rng = np.random.default_rng(5)
+    n = 2000
+    with LammpsEngine(None) as e:
+        e.commands(SETUP)
+        pos = rng.uniform(-0.009, 0.009, (n, 3))
+        e.create_particles(np.arange(1, n + 1), pos, radius=np.full(n, 1e-5),
+                           mass=np.full(n, 1e-9))
+        chosen = np.r_[rng.choice(np.arange(1, n + 1, 2), 700, replace=False),
+                       np.arange(1200, 1300), [1200, 5, 5]]
+        for cmd in id_group_commands("g_ranges", chosen):
+            e.command(cmd)
+        e.command("variable g_in atom gmask(g_ranges)")
+        lm = e._lm
+        inside = np.array(e.lmp.numpy.extract_variable("g_in", "all", lm.LMP_VAR_ATOM)[:n])
+        local = np.array(e.lmp.numpy.extract_atom("id")[:n])
+        assert sorted(local[inside > 0.5].tolist()) == sorted(set(chosen.tolist()))
