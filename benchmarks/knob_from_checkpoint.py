@@ -17,6 +17,10 @@ time step, the ramp) is not measured here: that is benchmarks/convergence.py's j
 under the output folder, first on its path), the "changed" side this working tree, each with
 the folder's settings (and ``--set`` on the changed side, if given); whether such a change
 leaves the physics alone is benchmarks/code_equivalence.py's question.
+``--to-mm D`` continues both sides to the same plate travel D [mm] instead of for a wall time:
+for a change meant to be exact (the same commands' effect, less overhead) the two must then be
+the same run to the bit, which is checked (the events, checks and compression tables, the
+last snapshot's files), and the wall times compare the same work.
 Not a test; run on demand on an idle machine and record the ratio with date and machine.
 """
 from __future__ import annotations
@@ -52,6 +56,9 @@ def main(argv=None) -> int:
     p.add_argument("--set", dest="settings", action="append", default=[], metavar="SECTION.KEY=VALUE")
     p.add_argument("--against", metavar="REV", help="run REV's code on the as_is side")
     p.add_argument("--seconds", type=float, default=150.0)
+    p.add_argument("--to-mm", type=float, default=None, metavar="D",
+                   help="continue both sides to plate travel D [mm] (and check that they are "
+                        "the same run to the bit) instead of for --seconds")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if not args.settings and not args.against:
@@ -66,6 +73,8 @@ def main(argv=None) -> int:
         commit = checkout(args.against, tree)
         env_as_is = dict(os.environ, PYTHONPATH=str(tree))
         label = f"{commit[:7]} (as_is) against this tree" + (f", {label}" if label else "")
+    if args.to_mm is not None:
+        return to_travel(args, settings, out, env_as_is, label)
     procs = {}
     for side in ("as_is", "changed"):
         work = out / side
@@ -95,6 +104,95 @@ def main(argv=None) -> int:
     (out / "knob.json").write_text(json.dumps(dict(settings=settings, against=args.against,
                                                    seconds=args.seconds,
                                                    as_is=a, changed=b), indent=1, default=float))
+    return 0
+
+
+TABLES = ("events", "checks", "compression")
+TIMING = {"wall_time"}          # columns that are the machine's, not the run's
+
+
+def differences(a: Path, b: Path) -> list[str]:
+    """Where two run folders are not the same run to the bit: "table.column" of their
+    results.h5 (wall times left out) and snapshot files that differ; [] when none does."""
+    import h5py
+    import numpy as np
+    out = []
+    with h5py.File(a / "results.h5", "r") as ha, h5py.File(b / "results.h5", "r") as hb:
+        for t in TABLES:
+            if (t in ha) != (t in hb):
+                out.append(t)
+                continue
+            if t not in ha:
+                continue
+            for col in sorted(set(ha[t]) | set(hb[t])):
+                if col in TIMING:
+                    continue
+                if col not in ha[t] or col not in hb[t] or not np.array_equal(
+                        ha[t][col][()], hb[t][col][()], equal_nan=True):
+                    out.append(f"{t}.{col}")
+    names = sorted({f.name for f in (a / "snapshots").glob("*")} |
+                   {f.name for f in (b / "snapshots").glob("*")})
+    for name in names:
+        fa, fb = a / "snapshots" / name, b / "snapshots" / name
+        if not (fa.is_file() and fb.is_file()) or fa.read_bytes() != fb.read_bytes():
+            out.append(f"snapshots/{name}")
+    return out
+
+
+def checkpoint_travel_mm(run_dir: Path) -> float:
+    """The plates' travel at the folder's checkpoint [mm]: each plate's start (the oedometer's
+    z_bottom0, z_top0) to where its saved motion puts it at the checkpoint's time."""
+    ck = json.loads((run_dir / "checkpoint.json").read_text())
+    if ck.get("stage") != "compress":
+        return 0.0
+    walls, proto, now = ck["walls"], ck["protocol"], float(ck["time"])
+
+    def at(w):
+        return float(w["x0"]) + float(w["v"]) * (now - float(w["t0"]))
+    return 1e3 * ((float(proto["z_top0"]) - at(walls["top"])) +
+                  (at(walls["bottom"]) - float(proto["z_bottom0"])))
+
+
+def to_travel(args, settings: dict, out: Path, env_as_is, label: str) -> int:
+    """Both sides continued to plate travel ``args.to_mm`` [mm], side by side; their wall
+    times and whether they are the same run."""
+    cfg = tomllib.loads((args.run_dir / "config.toml").read_text())
+    end_mm = float(cfg["compression"]["displacement_mm"])
+    done_mm = checkpoint_travel_mm(args.run_dir)
+    if not done_mm < args.to_mm <= end_mm:
+        raise SystemExit(f"knob_from_checkpoint.py: --to-mm {args.to_mm:g} is outside "
+                         f"({done_mm:.4g}, {end_mm:g}] mm (the plate travel at the folder's "
+                         f"checkpoint and its [compression].displacement_mm)")
+    procs = {}
+    for side in ("as_is", "changed"):
+        work = out / side
+        if work.exists():
+            shutil.rmtree(work)
+        shutil.copytree(args.run_dir, work)
+        mine = {k: dict(v) for k, v in (settings if side == "changed" else {}).items()}
+        mine.setdefault("compression", {})["displacement_mm"] = args.to_mm
+        with_settings(work / "config.toml", mine)
+        cmd = [sys.executable, "-m", "pycrush.cli", "run", str(work / "config.toml"), "-o",
+               str(work), "--resume", "-q"]
+        procs[side] = (subprocess.Popen(cmd, env=env_as_is if side == "as_is" else None),
+                       time.perf_counter())
+    wall = {}
+    for side, (proc, t0) in procs.items():
+        if proc.wait() != 0:
+            raise SystemExit(f"knob_from_checkpoint.py: the {side} continuation failed "
+                             f"(its run folder: {out / side})")
+        wall[side] = json.loads((out / side / "summary.json").read_text())["wall_time"]
+    diff = differences(out / "as_is", out / "changed")
+    print(f"{args.run_dir}: {label}, both to {args.to_mm:g} mm of plate travel, side by side")
+    print("| side | wall time [s] | ratio |")
+    print("|---|---|---|")
+    for side, w in wall.items():
+        print(f"| {side} | {w:.1f} | {w / wall['as_is']:.3f} |")
+    print("the same run to the bit" if not diff else
+          f"NOT the same run: {', '.join(diff[:8])}{' ...' if len(diff) > 8 else ''}")
+    (out / "knob.json").write_text(json.dumps(dict(settings=settings, against=args.against,
+                                                   to_mm=args.to_mm, wall=wall,
+                                                   differences=diff), indent=1))
     return 0
 
 
