@@ -75,24 +75,13 @@ def main(argv=None) -> int:
         label = f"{commit[:7]} (as_is) against this tree" + (f", {label}" if label else "")
     if args.to_mm is not None:
         return to_travel(args, settings, out, env_as_is, label)
-    procs = {}
-    for side in ("as_is", "changed"):
-        work = out / side
-        if work.exists():
-            shutil.rmtree(work)
-        shutil.copytree(args.run_dir, work)
-        if side == "changed":
-            with_settings(work / "config.toml", settings)
-        report = out / f"{side}.json"
-        cmd = [sys.executable, str(HERE / "ranks_from_checkpoint.py"), str(work),
-               "--seconds", str(args.seconds), "--child", str(report)]
-        procs[side] = (subprocess.Popen(cmd, env=env_as_is if side == "as_is" else None), report)
+    procs = start_sides(args.run_dir, out, {"as_is": {}, "changed": settings}, env_as_is,
+                        lambda side, work: [sys.executable, str(HERE / "ranks_from_checkpoint.py"),
+                                            str(work), "--seconds", str(args.seconds),
+                                            "--child", str(out / f"{side}.json")])
     rows = {}
-    for side, (proc, report) in procs.items():
-        if proc.wait() != 0:
-            raise SystemExit(f"knob_from_checkpoint.py: the {side} continuation failed "
-                             f"(its run folder: {out / side})")
-        rows[side] = json.loads(report.read_text())
+    for side in wait_sides(procs, out):
+        rows[side] = json.loads((out / f"{side}.json").read_text())
     a, b = rows["as_is"], rows["changed"]
     print(f"{args.run_dir}: {label}, {args.seconds:g} s side by side")
     print("| side | particles | steps | atom-steps/s | ratio | events | outside LAMMPS |")
@@ -105,6 +94,30 @@ def main(argv=None) -> int:
                                                    seconds=args.seconds,
                                                    as_is=a, changed=b), indent=1, default=float))
     return 0
+
+
+def start_sides(run_dir: Path, out: Path, settings: dict, env_as_is, command) -> dict:
+    """A copy of ``run_dir`` per side under ``out`` with that side's ``settings``, each
+    continued at once by ``command(side, folder)`` (the as_is side with ``env_as_is``)."""
+    procs = {}
+    for side in ("as_is", "changed"):
+        work = out / side
+        if work.exists():
+            shutil.rmtree(work)
+        shutil.copytree(run_dir, work)
+        if settings[side]:
+            with_settings(work / "config.toml", settings[side])
+        procs[side] = subprocess.Popen(command(side, work),
+                                       env=env_as_is if side == "as_is" else None)
+    return procs
+
+
+def wait_sides(procs: dict, out: Path) -> list[str]:
+    for side, proc in procs.items():
+        if proc.wait() != 0:
+            raise SystemExit(f"knob_from_checkpoint.py: the {side} continuation failed "
+                             f"(its run folder: {out / side})")
+    return list(procs)
 
 
 TABLES = ("events", "checks", "compression")
@@ -163,25 +176,17 @@ def to_travel(args, settings: dict, out: Path, env_as_is, label: str) -> int:
         raise SystemExit(f"knob_from_checkpoint.py: --to-mm {args.to_mm:g} is outside "
                          f"({done_mm:.4g}, {end_mm:g}] mm (the plate travel at the folder's "
                          f"checkpoint and its [compression].displacement_mm)")
-    procs = {}
+    sides = {}
     for side in ("as_is", "changed"):
-        work = out / side
-        if work.exists():
-            shutil.rmtree(work)
-        shutil.copytree(args.run_dir, work)
         mine = {k: dict(v) for k, v in (settings if side == "changed" else {}).items()}
         mine.setdefault("compression", {})["displacement_mm"] = args.to_mm
-        with_settings(work / "config.toml", mine)
-        cmd = [sys.executable, "-m", "pycrush.cli", "run", str(work / "config.toml"), "-o",
-               str(work), "--resume", "-q"]
-        procs[side] = (subprocess.Popen(cmd, env=env_as_is if side == "as_is" else None),
-                       time.perf_counter())
-    wall = {}
-    for side, (proc, t0) in procs.items():
-        if proc.wait() != 0:
-            raise SystemExit(f"knob_from_checkpoint.py: the {side} continuation failed "
-                             f"(its run folder: {out / side})")
-        wall[side] = json.loads((out / side / "summary.json").read_text())["wall_time"]
+        sides[side] = mine
+    procs = start_sides(args.run_dir, out, sides, env_as_is,
+                        lambda side, work: [sys.executable, "-m", "pycrush.cli", "run",
+                                            str(work / "config.toml"), "-o", str(work),
+                                            "--resume", "-q"])
+    wall = {side: json.loads((out / side / "summary.json").read_text())["wall_time"]
+            for side in wait_sides(procs, out)}
     diff = differences(out / "as_is", out / "changed")
     print(f"{args.run_dir}: {label}, both to {args.to_mm:g} mm of plate travel, side by side")
     print("| side | wall time [s] | ratio |")
