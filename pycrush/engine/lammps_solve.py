@@ -61,9 +61,9 @@ def id_ranges(ids) -> list[str]:
 def id_group_commands(name: str, ids) -> list[str]:
     """``group NAME id ...`` in lines of at most 500 arguments (LAMMPS line length), runs of
     consecutive ids as ranges: LAMMPS compares every argument with every local atom, so a
-    group of a few thousand ids cost 5-10 ms a command at 13,000 particles (a region hold's
-    moving set, given again each time it grows, was 6 % of a region continuation's wall
-    time); a batch's fragments have consecutive ids."""
+    line of 500 ids cost about 5 ms at 11,000 particles (a region hold's moving set, given
+    again each time it grows: 3.9 s of a 150-s region continuation, 1.2 s as ranges;
+    docs/lammps-pitfalls.md 31); a batch's fragments have consecutive ids."""
     args = id_ranges(ids)
     return [f"group {name} id {' '.join(args[k:k + 500])}" for k in range(0, len(args), 500)]
 
