@@ -19,8 +19,8 @@ the folder's settings (and ``--set`` on the changed side, if given); whether suc
 leaves the physics alone is benchmarks/code_equivalence.py's question.
 ``--to-mm D`` continues both sides to the same plate travel D [mm] instead of for a wall time:
 for a change meant to be exact (the same commands' effect, less overhead) the two must then be
-the same run to the bit, which is checked (the events, checks and compression tables, the
-last snapshot's files), and the wall times compare the same work.
+the same run to the bit, which is checked (every column of the events, checks and
+compression tables but the wall times, every snapshot file), and the wall times compare the same work.
 Not a test; run on demand on an idle machine and record the ratio with date and machine.
 """
 from __future__ import annotations
